@@ -1,0 +1,53 @@
+"""Environment registry: ``make_env(name, **overrides)`` builds a wrapped, ready-to-use env."""
+
+from __future__ import annotations
+
+import inspect
+from typing import Callable
+
+from walkerjax.envs.base import BACKENDS, Env, MjxEnv, State
+from walkerjax.envs.wrappers import AutoResetWrapper, EpisodeWrapper, VmapWrapper, Wrapper
+
+# name -> (constructor, default episode length in seconds)
+_REGISTRY: dict[str, tuple[Callable[..., MjxEnv], float]] = {}
+
+
+def register(name: str, ctor: Callable[..., MjxEnv], episode_seconds: float) -> None:
+    _REGISTRY[name] = (ctor, episode_seconds)
+
+
+def available() -> list[str]:
+    return sorted(_REGISTRY)
+
+
+def make_env(name: str, *, episode_seconds: float | None = None, auto_reset: bool = True,
+             **overrides) -> Env:
+    """Builds env ``name`` with its keyword ``overrides``, an episode limit and auto-reset.
+
+    The returned env acts on one environment; ``jax.vmap`` (or ``VmapWrapper``) batches it. The
+    raw env is ``env.unwrapped``; ``env.mj_model`` is the MuJoCo model.
+    """
+    if name not in _REGISTRY:
+        raise ValueError(f"unknown env {name!r}; available envs: {', '.join(available())}")
+    ctor, default_seconds = _REGISTRY[name]
+    allowed = set(inspect.signature(ctor).parameters)
+    unknown = sorted(set(overrides) - allowed)
+    if unknown:
+        raise ValueError(f"unknown option(s) {unknown} for env {name!r}; allowed: {sorted(allowed)}")
+    env = ctor(**overrides)
+    seconds = default_seconds if episode_seconds is None else episode_seconds
+    if seconds <= 0:
+        raise ValueError(f"episode_seconds must be > 0, got {seconds}")
+    env = EpisodeWrapper(env, max(1, round(seconds / env.dt)))
+    return AutoResetWrapper(env) if auto_reset else env
+
+
+def _register_builtin() -> None:
+    from walkerjax.envs.passive_walker import PassiveWalker
+    register("passive_walker", PassiveWalker, 10.0)
+
+
+_register_builtin()
+
+__all__ = ["BACKENDS", "Env", "MjxEnv", "State", "Wrapper", "EpisodeWrapper", "AutoResetWrapper",
+           "VmapWrapper", "make_env", "register", "available"]

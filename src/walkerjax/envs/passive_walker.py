@@ -1,0 +1,135 @@
+"""The passive walker: a planar compass-gait biped on a virtual ramp, in MJX.
+
+Model (``assets/passive_walker.xml``): torso sphere (r 0.1, 5 kg) on slide-x, slide-z and a pitch
+hinge; two thigh capsules (r 0.05, half-length 0.5, 1 kg), the left fixed to the torso, the right on
+the hip hinge; prismatic knees (+-0.3 m) with sphere feet (r 0.05, 0.1 kg); position servos hip
+kp 5 / kv 1 (+-0.5 rad) and knees kp 1000 / kv 100 (+-0.3 m); 1 ms physics. The ramp is gravity
+tilted by ``ramp_angle`` (0.2 rad = 11.5 deg) about y, so "downhill" is +x on a level floor.
+
+Solver: Newton with ``iterations=4`` and ``ls_iterations=8`` (MuJoCo's defaults are 100 / 50).
+With two sphere-plane contacts Newton converges in a couple of iterations, so the cheaper settings
+keep trajectories on top of native MuJoCo at default settings (``tests/test_passive_walker.py``
+checks both) while making batched MJX several times faster.
+
+Observation (11): torso height, pitch, forward and vertical linear velocity, pitch rate, hip angle,
+both knee positions, and the three joint velocities. No absolute x.
+Action (3) in [-1, 1]: hip, left knee, right knee targets, scaled to the control ranges.
+Reward: ``reward_scale * dx`` (forward progress of the torso in the control step) + ``alive_bonus``.
+Reset: mid-stride (hip -0.5 rad) plus uniform joint noise of +-``reset_noise``.
+Termination: torso below ``min_torso_height`` or ``|pitch| > max_pitch``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import mujoco
+
+from walkerjax.envs.base import MjxEnv, State
+from walkerjax.experts import passive_walker_fsm as fsm
+
+XML_PATH = Path(__file__).parent / "assets" / "passive_walker.xml"
+PHYSICS_HZ = 1000
+HIP = 4              # qpos index of the hip hinge (qpos: x, z, pitch, left knee, hip, right knee)
+INITIAL_HIP = -0.5   # reset mid-stride, right leg behind, so the first step starts at once
+
+
+def load_model(ramp_angle: float = 0.2, iterations: int = 4, ls_iterations: int = 8) -> mujoco.MjModel:
+    """The walker's MjModel with the ramp's gravity tilt and the chosen solver settings."""
+    model = mujoco.MjModel.from_xml_path(str(XML_PATH))
+    model.opt.gravity[:] = (9.81 * math.sin(ramp_angle), 0.0, -9.81 * math.cos(ramp_angle))
+    model.opt.iterations = iterations
+    model.opt.ls_iterations = ls_iterations
+    return model
+
+
+class PassiveWalker(MjxEnv):
+    """Planar compass-gait walker; see the module docstring for the model and the task."""
+
+    def __init__(self, ctrl_hz: int = 200, reward_scale: float = 1.0, alive_bonus: float = 0.0,
+                 ramp_angle: float = 0.2, reset_noise: float = 0.02, min_torso_height: float = 0.9,
+                 max_pitch: float = 0.8, iterations: int = 4, ls_iterations: int = 8,
+                 backend: str = "jax", expert: fsm.FsmParams = fsm.FsmParams()):
+        if not 50 <= ctrl_hz <= PHYSICS_HZ:
+            raise ValueError(f"ctrl_hz={ctrl_hz} is out of range: use 50..{PHYSICS_HZ} Hz")
+        substeps = PHYSICS_HZ / ctrl_hz
+        if abs(substeps - round(substeps)) > 1e-9:
+            raise ValueError(f"ctrl_hz={ctrl_hz} does not divide the {PHYSICS_HZ} Hz physics rate; "
+                             "use e.g. 50, 100, 125, 200, 250, 500 or 1000")
+        if not 0.0 <= ramp_angle < 0.6:
+            raise ValueError(f"ramp_angle={ramp_angle} rad is out of range [0, 0.6)")
+        if reset_noise < 0:
+            raise ValueError(f"reset_noise must be >= 0, got {reset_noise}")
+        if iterations < 1 or ls_iterations < 1:
+            raise ValueError("iterations and ls_iterations must be >= 1")
+        model = load_model(ramp_angle, iterations, ls_iterations)
+        super().__init__(model, n_substeps=round(substeps), backend=backend,
+                         naconmax_per_env=4, njmax=16)
+        self.reward_scale = reward_scale
+        self.alive_bonus = alive_bonus
+        self.reset_noise = reset_noise
+        self.min_torso_height = min_torso_height
+        self.max_pitch = max_pitch
+        self.expert_params = expert
+        self._torso = model.body("torso").id
+        self._left_foot = model.body("left_foot").id
+        self._right_foot = model.body("right_foot").id
+        lo, hi = model.actuator_ctrlrange[:, 0], model.actuator_ctrlrange[:, 1]
+        self._ctrl_mid = jnp.asarray((hi + lo) / 2, jnp.float32)
+        self._ctrl_half = jnp.asarray((hi - lo) / 2, jnp.float32)
+
+    observation_size = 11
+    action_size = 3
+
+    # --- API -----------------------------------------------------------------------------------
+    def reset(self, key: jax.Array) -> State:
+        noise = jax.random.uniform(key, (4,), minval=-self.reset_noise, maxval=self.reset_noise)
+        qpos = jnp.zeros(self.mj_model.nq).at[HIP].set(INITIAL_HIP).at[2:].add(noise)
+        data = self.make_data(qpos, jnp.zeros(self.mj_model.nv))
+        modes = self._track(data, fsm.initial_modes())
+        zero = jnp.zeros(())
+        return State(pipeline_state=data, obs=self._obs(data), reward=zero, done=zero,
+                     metrics={"x_position": data.xpos[self._torso, 0], "forward_velocity": zero},
+                     info={"fsm": modes})
+
+    def step(self, state: State, action: jax.Array) -> State:
+        if action.shape != (self.action_size,):
+            raise ValueError(f"passive_walker expects an action of shape ({self.action_size},) per "
+                             f"env, got {action.shape}; batch envs with jax.vmap or VmapWrapper")
+        data0 = state.pipeline_state
+        data, modes = self.physics_step(data0, self.action_to_ctrl(action), self._track,
+                                        state.info["fsm"])
+        dx = data.xpos[self._torso, 0] - data0.xpos[self._torso, 0]
+        reward = self.reward_scale * dx + self.alive_bonus
+        z, pitch = data.xpos[self._torso, 2], data.qpos[2]
+        done = ((z < self.min_torso_height) | (jnp.abs(pitch) > self.max_pitch)).astype(jnp.float32)
+        metrics = {"x_position": data.xpos[self._torso, 0], "forward_velocity": dx / self.dt}
+        return state.replace(pipeline_state=data, obs=self._obs(data), reward=reward, done=done,
+                             metrics=metrics, info=dict(state.info, fsm=modes))
+
+    # --- helpers -------------------------------------------------------------------------------
+    def action_to_ctrl(self, action: jax.Array) -> jax.Array:
+        return self._ctrl_mid + self._ctrl_half * jnp.clip(action, -1.0, 1.0)
+
+    def ctrl_to_action(self, ctrl: jax.Array) -> jax.Array:
+        return (ctrl - self._ctrl_mid) / self._ctrl_half
+
+    def expert_action(self, state: State) -> jax.Array:
+        """The FSM expert's action in [-1, 1] at this state (from the modes the env tracks)."""
+        return self.ctrl_to_action(fsm.mode_controls(state.info["fsm"], self.expert_params))
+
+    def foot_heights(self, data) -> jax.Array:
+        return jnp.stack([data.xpos[self._left_foot, 2], data.xpos[self._right_foot, 2]])
+
+    def _track(self, data, modes):
+        lz, rz = self.foot_heights(data)
+        return fsm.update_modes(modes, lz, rz, data.qpos[2], data.qpos[4], self.expert_params)
+
+    def _obs(self, data) -> jax.Array:
+        q, v = data.qpos, data.qvel   # q: x, z, pitch, left knee, hip, right knee
+        return jnp.stack([data.xpos[self._torso, 2], q[2], v[0], v[1], v[2],
+                          q[4], q[3], q[5], v[4], v[3], v[5]])

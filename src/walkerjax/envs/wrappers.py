@@ -1,0 +1,138 @@
+"""Wrappers: episode limit with truncation, auto-reset with episode statistics, vmapped batches.
+
+Compose as ``AutoResetWrapper(EpisodeWrapper(env, episode_length))`` and batch with
+``VmapWrapper``; :func:`walkerjax.envs.make_env` does this for you.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from walkerjax.envs.base import Env, State
+
+EPISODE_STATS = ("return", "length", "distance")
+_TRANSITION_INFO = ("episode", "completed", "rng", "terminal_obs", "truncation")
+
+
+class Wrapper(Env):
+    def __init__(self, env: Env):
+        self.env = env
+
+    def reset(self, key):
+        return self.env.reset(key)
+
+    def step(self, state, action):
+        return self.env.step(state, action)
+
+    @property
+    def observation_size(self):
+        return self.env.observation_size
+
+    @property
+    def action_size(self):
+        return self.env.action_size
+
+    @property
+    def dt(self):
+        return self.env.dt
+
+    @property
+    def unwrapped(self):
+        return self.env.unwrapped
+
+    def __getattr__(self, name):
+        if name == "env":
+            raise AttributeError(name)
+        return getattr(self.env, name)
+
+
+class EpisodeWrapper(Wrapper):
+    """Ends episodes after ``episode_length`` control steps and flags it as truncation.
+
+    ``info["steps"]`` counts control steps; ``info["truncation"]`` is 1.0 when the limit (and not a
+    termination) ended the episode, so learners can bootstrap on time-outs.
+    """
+
+    def __init__(self, env: Env, episode_length: int):
+        super().__init__(env)
+        if episode_length < 1:
+            raise ValueError(f"episode_length must be >= 1, got {episode_length}")
+        self.episode_length = int(episode_length)
+
+    def reset(self, key):
+        state = self.env.reset(key)
+        info = dict(state.info, steps=jnp.zeros((), jnp.int32), truncation=jnp.zeros(()))
+        return state.replace(info=info)
+
+    def step(self, state, action):
+        state = self.env.step(state, action)
+        steps = state.info["steps"] + 1
+        time_up = steps >= self.episode_length
+        truncation = jnp.where(state.done > 0, 0.0, time_up.astype(jnp.float32))
+        done = jnp.maximum(state.done, time_up.astype(jnp.float32))
+        info = dict(state.info, steps=steps, truncation=truncation)
+        return state.replace(done=done, info=info)
+
+
+class AutoResetWrapper(Wrapper):
+    """Resets finished environments in place and keeps episode statistics.
+
+    ``info["episode"]`` accumulates the running episode's return, length and forward distance
+    (from the env's ``metrics["x_position"]``); ``info["completed"]`` holds the statistics of the
+    episode that ended at this step (read it where ``done`` is 1). ``info["terminal_obs"]`` is the
+    observation before the reset, for bootstrapping the value of truncated episodes. Each env
+    carries its own PRNG key in ``info["rng"]`` so resets are independent and reproducible.
+    """
+
+    def reset(self, key):
+        key, sub = jax.random.split(key)
+        state = self.env.reset(sub)
+        return self._with_stats(state, key)
+
+    def _with_stats(self, state, key):
+        zero = jnp.zeros(())
+        info = dict(state.info, rng=key, terminal_obs=state.obs,
+                    episode={"return": zero, "length": zero, "x0": state.metrics["x_position"]},
+                    completed={k: zero for k in EPISODE_STATS})
+        return state.replace(info=info)
+
+    def step(self, state, action):
+        state = self.env.step(state, action)
+        ep = state.info["episode"]
+        ret = ep["return"] + state.reward
+        length = ep["length"] + 1.0
+        distance = state.metrics["x_position"] - ep["x0"]
+        completed = {"return": ret, "length": length, "distance": distance}
+
+        key, sub = jax.random.split(state.info["rng"])
+        fresh = self._with_stats(self.env.reset(sub), key)
+        done = state.done > 0
+
+        def pick(a, b):
+            return jnp.where(done, a, b)
+
+        # mjx.Data.where handles the Warp backend's unbatched contact buffers too.
+        pipeline = state.pipeline_state.where(done, fresh.pipeline_state)
+        # Per-episode info (step counter, controller modes, ...) restarts; what describes the
+        # transition just taken (truncation, terminal obs, completed stats) is kept.
+        carried = {k: v for k, v in state.info.items() if k not in _TRANSITION_INFO}
+        info = dict(jax.tree.map(pick, {k: fresh.info[k] for k in carried}, carried),
+                    truncation=state.info.get("truncation", jnp.zeros(())),
+                    rng=key,
+                    terminal_obs=state.obs,
+                    episode={"return": pick(0.0, ret), "length": pick(0.0, length),
+                             "x0": pick(fresh.info["episode"]["x0"], ep["x0"])},
+                    completed=jax.tree.map(lambda v: jnp.where(done, v, 0.0), completed))
+        return state.replace(pipeline_state=pipeline, obs=pick(fresh.obs, state.obs),
+                             metrics=jax.tree.map(pick, fresh.metrics, state.metrics), info=info)
+
+
+class VmapWrapper(Wrapper):
+    """Batches ``reset``/``step`` over a leading env axis: ``reset(keys)`` takes one key per env."""
+
+    def reset(self, keys):
+        return jax.vmap(self.env.reset)(keys)
+
+    def step(self, state, action):
+        return jax.vmap(self.env.step)(state, action)
