@@ -1,0 +1,10 @@
+"""walkerjax: GPU-first legged-locomotion RL on MuJoCo MJX, compiled end to end in JAX."""
+
+from walkerjax.config import HParams, TrainConfig, load_config
+from walkerjax.envs import make_env
+from walkerjax.train import TrainResult, train
+
+__version__ = "0.1.0"
+
+__all__ = ["TrainConfig", "HParams", "load_config", "make_env", "train", "TrainResult",
+           "__version__"]

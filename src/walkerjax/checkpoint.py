@@ -1,0 +1,52 @@
+"""Orbax checkpoints of the full train state (resume) and of the final parameters (eval)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+import orbax.checkpoint as ocp
+
+
+def _dir(out: Path) -> Path:
+    return (Path(out) / "checkpoints").resolve()
+
+
+def save(out: Path, segment: int, state: Any) -> None:
+    """Saves the train state after ``segment`` segments (overwriting older segment checkpoints)."""
+    d = _dir(out)
+    d.mkdir(parents=True, exist_ok=True)
+    path = d / f"segment_{segment:05d}"
+    with ocp.StandardCheckpointer() as c:
+        c.save(path, jax.device_get(state), force=True)
+    for old in d.glob("segment_*"):
+        if old != path and old.is_dir():
+            import shutil
+            shutil.rmtree(old, ignore_errors=True)
+
+
+def latest(out: Path) -> Path | None:
+    paths = sorted(_dir(out).glob("segment_*")) if _dir(out).exists() else []
+    return paths[-1] if paths else None
+
+
+def restore(out: Path, like: Any) -> tuple[Any, int]:
+    """Restores the latest train state into the structure of ``like``; returns (state, segment)."""
+    path = latest(out)
+    with ocp.StandardCheckpointer() as c:
+        state = c.restore(path, jax.device_get(like))
+    return state, int(path.name.split("_")[1])
+
+
+def save_params(out: Path, params: Any) -> Path:
+    path = (Path(out) / "params").resolve()
+    with ocp.StandardCheckpointer() as c:
+        c.save(path, jax.device_get(params), force=True)
+    return path
+
+
+def load_params(out: Path, like: Any) -> Any:
+    with ocp.StandardCheckpointer() as c:
+        return c.restore((Path(out) / "params").resolve(), jax.device_get(like))

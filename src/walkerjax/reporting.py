@@ -1,0 +1,60 @@
+"""Run bookkeeping: versions and device info, progress lines, metrics CSV."""
+
+from __future__ import annotations
+
+import csv
+import platform
+import sys
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+
+def run_info() -> dict:
+    """Versions, accelerator and matmul precision, recorded with every result."""
+    import equinox
+    import mujoco
+    import optax
+    dev = jax.devices()[0]
+    return {
+        "jax": jax.__version__, "mujoco": mujoco.__version__, "equinox": equinox.__version__,
+        "optax": optax.__version__, "python": platform.python_version(),
+        "backend": jax.default_backend(), "device": getattr(dev, "device_kind", str(dev)),
+        "device_count": jax.device_count(),
+        "matmul_precision": str(jax.config.jax_default_matmul_precision or "default"),
+        "x64": bool(jax.config.jax_enable_x64), "time": time.strftime("%Y-%m-%d %H:%M:%S"),
+    }
+
+
+class ProgressPrinter:
+    """One line per segment: steps, return, distance, steps/s and ETA, on stderr."""
+
+    def __init__(self, total_steps: int, enabled: bool = True, stream=None):
+        self.total = total_steps
+        self.enabled = enabled
+        self.stream = stream or sys.stderr
+        self.t0 = time.perf_counter()
+
+    def update(self, info: dict) -> None:
+        if not self.enabled:
+            return
+        done = info["env_steps"]
+        elapsed = time.perf_counter() - self.t0
+        eta = elapsed / max(done, 1) * max(self.total - done, 0)
+        frac = done / max(self.total, 1)
+        bar = "#" * int(20 * frac) + "-" * (20 - int(20 * frac))
+        print(f"[{bar}] {done:>11,d}/{self.total:,d} steps  return {info['episode_return']:9.3f}"
+              f"  distance {info['episode_distance']:7.2f} m  {info['steps_per_second']:>10,.0f} steps/s"
+              f"  ETA {eta:6.0f} s", file=self.stream, flush=True)
+
+
+def write_metrics_csv(path: Path, metrics: dict) -> None:
+    keys = [k for k in metrics if np.ndim(metrics[k]) == 1]
+    n = len(metrics[keys[0]]) if keys else 0
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["iteration"] + keys)
+        for i in range(n):
+            w.writerow([i + 1] + [float(metrics[k][i]) for k in keys])

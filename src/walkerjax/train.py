@@ -1,0 +1,138 @@
+"""``train(config)``: one call from a config to trained parameters, metrics, checkpoints and plots."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from walkerjax import checkpoint as ckpt
+from walkerjax.config import TrainConfig
+from walkerjax.reporting import ProgressPrinter, run_info, write_metrics_csv
+from walkerjax.training import Program, TrainState
+
+
+@dataclasses.dataclass
+class TrainResult:
+    """What a run returns.
+
+    ``params`` holds ``policy``, ``value`` (array leaves; rebuild with ``program.policy(...)``) and
+    ``obs_stats`` (the observation normaliser); ``metrics`` maps names to per-iteration numpy
+    arrays (``env_steps``, ``episode_return``, losses, ...); ``bc_metrics`` the behaviour-cloning
+    curves and held-out R^2 when BC ran. ``compile_seconds`` is the ahead-of-time compile time of
+    the init and segment programs; ``steps_per_second`` the steady-state env steps per second
+    (segments after the first, wall clock, compile excluded).
+    """
+
+    config: TrainConfig
+    params: dict
+    metrics: dict
+    bc_metrics: dict
+    compile_seconds: float
+    steps_per_second: float
+    wall_seconds: float
+    program: Program = dataclasses.field(repr=False)
+
+    def policy_fn(self) -> Callable:
+        """Deterministic policy ``state -> action`` for :func:`walkerjax.evaluation.evaluate`."""
+        prog, p = self.program, self.params
+        return lambda state: prog.act(p["policy"], p["obs_stats"], state.obs)
+
+    @property
+    def final_return(self) -> float:
+        r = self.metrics.get("episode_return")
+        return float(r[-1]) if r is not None and len(r) else float("nan")
+
+
+def _compile(fn, *args):
+    t = time.perf_counter()
+    compiled = jax.jit(fn).lower(*args).compile()
+    return compiled, time.perf_counter() - t
+
+
+def train(config: TrainConfig, *, progress: bool | None = None,
+          callback: Callable[[dict], Any] | None = None, resume: bool = False) -> TrainResult:
+    """Trains one job; see :class:`walkerjax.TrainConfig` for the knobs.
+
+    The whole loop is one compiled program run in ``config.segments`` calls; between calls it
+    reports progress (a line per segment on stderr when ``progress``; default: on when the run has
+    more than one segment), calls ``callback(info_dict)``, writes an orbax checkpoint and, with
+    ``resume=True``, continues from the last checkpoint in ``config.out_dir``.
+    """
+    t_start = time.perf_counter()
+    program = Program(config)
+    c = program.config
+    hp = c.hparams()
+    key = jax.random.PRNGKey(c.seed)
+    out = Path(c.out_dir) if c.out_dir else None
+    if out:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "config.json").write_text(json.dumps(c.to_dict(), indent=2, default=str))
+        (out / "run_info.json").write_text(json.dumps(run_info(), indent=2))
+
+    init, t_init = _compile(program.init, key, hp)
+    state, bc_metrics = init(key, hp)
+    if c.algo == "bc":
+        return _finish(program, state, {}, jax.device_get(bc_metrics), t_init, float("nan"),
+                       t_start, out)
+
+    segment, t_seg = _compile(program.run_segment, state, hp)
+    start_segment = 0
+    if resume and out and ckpt.latest(out) is not None:
+        state, start_segment = ckpt.restore(out, state)
+    show = (c.num_segments > 1) if progress is None else progress
+    printer = ProgressPrinter(c.iterations * c.batch_size, enabled=show)
+    history: list[dict] = []
+    timed_steps, timed_seconds = 0, 0.0
+    for seg in range(start_segment, c.num_segments):
+        t0 = time.perf_counter()
+        state, metrics = segment(state, hp)
+        metrics = jax.device_get(metrics)
+        dt = time.perf_counter() - t0
+        steps = program.iterations_per_segment * c.batch_size
+        if seg > start_segment or c.num_segments == 1:
+            timed_steps, timed_seconds = timed_steps + steps, timed_seconds + dt
+        history.append(metrics)
+        info = {"segment": seg + 1, "segments": c.num_segments,
+                "env_steps": int(metrics["env_steps"][-1]),
+                "episode_return": float(metrics["episode_return"][-1]),
+                "episode_distance": float(metrics["episode_distance"][-1]),
+                "steps_per_second": steps / dt}
+        printer.update(info)
+        if callback is not None:
+            callback(info)
+        if out and c.checkpoint:
+            ckpt.save(out, seg + 1, state)
+    sps = timed_steps / timed_seconds if timed_seconds > 0 else float("nan")
+    metrics = {k: np.concatenate([h[k] for h in history]) for k in history[0]} if history else {}
+    return _finish(program, state, metrics, jax.device_get(bc_metrics), t_init + t_seg, sps,
+                   t_start, out)
+
+
+def _finish(program, state: TrainState, metrics, bc_metrics, compile_s, sps, t_start, out):
+    params = {"policy": state.policy, "value": state.value, "obs_stats": state.obs_stats}
+    result = TrainResult(program.config, params, metrics, bc_metrics, compile_s, sps,
+                         time.perf_counter() - t_start, program)
+    if out:
+        ckpt.save_params(out, params)
+        summary = {"final_return": result.final_return, "compile_seconds": compile_s,
+                   "steps_per_second": sps, "wall_seconds": result.wall_seconds}
+        if metrics:
+            summary["final_distance"] = float(metrics["episode_distance"][-1])
+            summary["env_steps"] = int(metrics["env_steps"][-1])
+            write_metrics_csv(out / "metrics.csv", metrics)
+            from walkerjax.viz import learning_curve
+            learning_curve(metrics, out / "learning_curve.png",
+                           ys=("episode_return", "episode_distance"))
+        if bc_metrics:
+            summary["bc_test_r2"] = np.asarray(bc_metrics["bc_test_r2"]).tolist()
+            summary["bc_final_test_loss"] = float(np.asarray(bc_metrics["bc_test_loss"])[-1])
+        (out / "result.json").write_text(json.dumps(summary, indent=2))
+    return result

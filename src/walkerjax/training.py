@@ -1,0 +1,340 @@
+"""The compiled training program: rollout -> GAE -> PPO/TRPO update -> schedules, as pure functions.
+
+:class:`Program` is built once per *static* configuration. It exposes two pure functions,
+
+* ``init(key, hparams) -> TrainState`` (networks, optimiser, normaliser, envs; behaviour cloning
+  on FSM expert data first when ``bc_init``), and
+* ``run_segment(state, hparams) -> (state, metrics)``: ``lax.scan`` over training iterations,
+
+both jit-able and vmappable over ``(key, hparams)``: :func:`walkerjax.train` calls them for one
+job, :func:`walkerjax.sweep` vmaps them over a slice of a hyperparameter grid.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import optax
+
+from walkerjax import normalization
+from walkerjax.algos import bc as bc_lib
+from walkerjax.algos.gae import gae
+from walkerjax.algos.ppo import PPOBatch, ppo_loss
+from walkerjax.algos.trpo import trpo_step
+from walkerjax.config import HParams, TrainConfig
+from walkerjax.envs import make_env
+from walkerjax.networks import GaussianPolicy, ValueNet
+
+
+class TrainState(NamedTuple):
+    policy: Any                    # array leaves of the GaussianPolicy
+    value: Any                     # array leaves of the ValueNet
+    opt_state: Any
+    obs_stats: normalization.RunningStats
+    env_state: Any                 # batched env State
+    key: jax.Array
+    iteration: jax.Array           # completed training iterations
+    episode: dict                  # latest mean return / length / distance of completed episodes
+
+
+class Transition(NamedTuple):
+    obs: jax.Array                 # normalised observation the policy saw
+    raw_obs: jax.Array
+    raw_action: jax.Array
+    log_prob: jax.Array
+    value: jax.Array
+    next_value: jax.Array
+    reward: jax.Array
+    termination: jax.Array
+    done: jax.Array
+    expert_action: jax.Array
+    completed: dict
+
+
+def schedule(kind: str, start, end, progress):
+    """Interpolates from ``start`` to ``end`` over training progress in [0, 1]."""
+    if kind == "constant":
+        return start
+    if kind == "linear":
+        return start + (end - start) * progress
+    if kind == "cosine":
+        return end + (start - end) * 0.5 * (1.0 + jnp.cos(jnp.pi * progress))
+    raise ValueError(f"unknown schedule {kind!r}")
+
+
+def imitation_weight(kind: str, beta0, decay, progress):
+    """beta(t): linear reaches 0 at ``progress = decay``; exponential is beta0 * exp(-progress / decay)."""
+    if kind == "linear":
+        return beta0 * jnp.maximum(0.0, 1.0 - progress / decay)
+    return beta0 * jnp.exp(-progress / decay)
+
+
+def _adam(max_grad_norm, learning_rate):
+    return optax.chain(optax.clip_by_global_norm(max_grad_norm), optax.scale_by_adam(),
+                       optax.scale(-learning_rate))
+
+
+class Program:
+    """Pure training functions for one static configuration (see module docstring)."""
+
+    def __init__(self, config: TrainConfig):
+        self.config = config.validate()
+        c = self.config
+        self.env = make_env(c.env, backend=c.backend, episode_seconds=c.episode_seconds,
+                            **dict(c.env_overrides))
+        self.has_expert = hasattr(self.env.unwrapped, "expert_action")
+        if c.bc_init or c.algo == "bc":
+            if not self.has_expert:
+                raise ValueError(f"TrainConfig.bc_init/algo='bc' needs an env with an expert; "
+                                 f"{c.env!r} has none")
+        policy, value = self._make_networks(jax.random.PRNGKey(0))
+        _, self._policy_static = eqx.partition(policy, eqx.is_array)
+        _, self._value_static = eqx.partition(value, eqx.is_array)
+        self.iterations_per_segment = c.iterations_per_segment
+        self.total_iterations = c.iterations
+
+    # --- networks --------------------------------------------------------------------------------
+    def policy(self, params) -> GaussianPolicy:
+        return eqx.combine(params, self._policy_static)
+
+    def value(self, params) -> ValueNet:
+        return eqx.combine(params, self._value_static)
+
+    def _make_networks(self, key) -> tuple[GaussianPolicy, ValueNet]:
+        c = self.config
+        kp, kv = jax.random.split(key)
+        obs, act = self.env.observation_size, self.env.action_size
+        pol_hidden, val_hidden = c.networks
+        policy = GaussianPolicy(obs, act, pol_hidden, kp, c.state_dependent_std, c.squash, c.init_std)
+        return policy, ValueNet(obs, val_hidden, kv)
+
+    # --- init ------------------------------------------------------------------------------------
+    def init(self, key: jax.Array, hp: HParams) -> tuple[TrainState, dict]:
+        """Initial train state (and behaviour-cloning metrics, empty without BC)."""
+        c = self.config
+        k_net, k_env, k_bc, key = jax.random.split(key, 4)
+        policy, value = (eqx.filter(m, eqx.is_array) for m in self._make_networks(k_net))
+        obs_stats = normalization.init(self.env.observation_size)
+        bc_metrics = {}
+        if c.bc_init or c.algo == "bc":
+            policy, obs_stats, bc_metrics = self.behaviour_cloning(k_bc, policy, hp)
+        if c.algo == "trpo":
+            opt_state = _adam(hp.max_grad_norm, hp.learning_rate).init(value)
+        else:
+            opt_state = _adam(hp.max_grad_norm, hp.learning_rate).init((policy, value))
+        env_state = jax.vmap(self.env.reset)(jax.random.split(k_env, c.num_envs))
+        nan = jnp.full((), jnp.nan)
+        state = TrainState(policy, value, opt_state, obs_stats, env_state, key,
+                           jnp.zeros((), jnp.int32), {"return": nan, "length": nan, "distance": nan})
+        return state, bc_metrics
+
+    # --- behaviour cloning -----------------------------------------------------------------------
+    def collect_expert(self, key, num_steps: int):
+        """(obs, expert_action) pairs from the FSM expert driving ``num_envs`` auto-reset envs."""
+        c = self.config
+        n_envs = min(c.num_envs, num_steps)
+        length = -(-num_steps // n_envs)
+        k_reset, _ = jax.random.split(key)
+        state = jax.vmap(self.env.reset)(jax.random.split(k_reset, n_envs))
+        expert = jax.vmap(self.env.unwrapped.expert_action)
+
+        def body(s, _):
+            a = expert(s)
+            return jax.vmap(self.env.step)(s, a), (s.obs, a)
+
+        _, (obs, act) = jax.lax.scan(body, state, None, length=length)
+        obs = obs.reshape(-1, obs.shape[-1])[:num_steps]
+        act = act.reshape(-1, act.shape[-1])[:num_steps]
+        return obs, act
+
+    def behaviour_cloning(self, key, policy_params, hp: HParams):
+        """Fits the policy's deterministic action to FSM labels; returns (params, obs_stats, metrics)."""
+        c = self.config
+        k_data, k_perm, k_train = jax.random.split(key, 3)
+        obs, act = self.collect_expert(k_data, c.bc_steps)
+        perm = jax.random.permutation(k_perm, obs.shape[0])
+        obs, act = obs[perm], act[perm]
+        n_test = max(1, int(round(c.bc_holdout * obs.shape[0])))
+        n_train = obs.shape[0] - n_test
+        batch = min(c.bc_batch_size, n_train)
+        n_batches = n_train // batch
+        stats = normalization.update(normalization.init(obs.shape[-1]), obs[n_test:]) \
+            if c.normalize_obs else normalization.init(obs.shape[-1])
+        x_test, y_test = normalization.normalize(stats, obs[:n_test]), act[:n_test]
+        x_train, y_train = normalization.normalize(stats, obs[n_test:]), act[n_test:]
+        tx = optax.adam(hp.bc_learning_rate)
+
+        def predict(params, x):
+            return jax.vmap(self.policy(params))(x)
+
+        def loss_fn(params, x, y):
+            return bc_lib.bc_loss(predict(params, x), y, c.bc_loss)
+
+        def epoch(carry, k):
+            params, opt_state = carry
+            idx = jax.random.permutation(k, n_train)[: n_batches * batch].reshape(n_batches, batch)
+
+            def sgd(carry, i):
+                params, opt_state = carry
+                loss, g = jax.value_and_grad(loss_fn)(params, x_train[i], y_train[i])
+                upd, opt_state = tx.update(g, opt_state, params)
+                return (optax.apply_updates(params, upd), opt_state), loss
+
+            (params, opt_state), losses = jax.lax.scan(sgd, (params, opt_state), idx)
+            return (params, opt_state), (jnp.mean(losses), loss_fn(params, x_test, y_test))
+
+        (params, _), (train_loss, test_loss) = jax.lax.scan(
+            epoch, (policy_params, tx.init(policy_params)), jax.random.split(k_train, c.bc_epochs))
+        metrics = {"bc_train_loss": train_loss, "bc_test_loss": test_loss,
+                   "bc_test_r2": bc_lib.r2_per_dim(predict(params, x_test), y_test)}
+        return params, stats, metrics
+
+    # --- one training iteration --------------------------------------------------------------------
+    def _rollout(self, ts: TrainState):
+        c = self.config
+        policy, value = self.policy(ts.policy), self.value(ts.value)
+        expert = jax.vmap(self.env.unwrapped.expert_action) if self.has_expert else None
+
+        def norm(o):
+            return normalization.normalize(ts.obs_stats, o) if c.normalize_obs else o
+
+        def body(carry, key):
+            env_state = carry
+            obs = norm(env_state.obs)
+            dist = jax.vmap(policy.dist)(obs)
+            raw = jax.vmap(lambda d, k: d.sample(k))(dist, jax.random.split(key, c.num_envs))
+            logp = jax.vmap(lambda d, r: d.log_prob(r))(dist, raw)
+            action = jax.vmap(lambda d, r: d.postprocess(r))(dist, raw)
+            expert_action = expert(env_state) if expert is not None else jnp.zeros_like(action)
+            nxt = jax.vmap(self.env.step)(env_state, action)
+            trunc = nxt.info["truncation"]
+            tr = Transition(
+                obs=obs, raw_obs=env_state.obs, raw_action=raw, log_prob=logp,
+                value=jax.vmap(value)(obs),
+                next_value=jax.vmap(value)(norm(nxt.info["terminal_obs"])),
+                reward=nxt.reward, termination=nxt.done * (1.0 - trunc), done=nxt.done,
+                expert_action=expert_action, completed=nxt.info["completed"])
+            return nxt, tr
+
+        key, k_roll = jax.random.split(ts.key)
+        env_state, traj = jax.lax.scan(body, ts.env_state, jax.random.split(k_roll, c.rollout_length))
+        return ts._replace(env_state=env_state, key=key), traj
+
+    def _episode_stats(self, ts: TrainState, traj: Transition) -> dict:
+        n = jnp.sum(traj.done)
+        out = {}
+        for k, prev in ts.episode.items():
+            mean = jnp.sum(traj.completed[k] * traj.done) / jnp.maximum(n, 1.0)
+            out[k] = jnp.where(n > 0, mean, prev)
+        return out
+
+    def iteration(self, ts: TrainState, hp: HParams):
+        c = self.config
+        progress = ts.iteration.astype(jnp.float32) / self.total_iterations
+        ts, traj = self._rollout(ts)
+        adv, target = gae(traj.reward * hp.reward_scale, traj.value, traj.next_value,
+                          traj.termination, traj.done, hp.gamma, hp.gae_lambda)
+        flat = lambda x: x.reshape((-1,) + x.shape[2:])
+        batch = PPOBatch(flat(traj.obs), flat(traj.raw_action), flat(traj.log_prob), flat(adv),
+                         flat(target), flat(traj.expert_action))
+        key, k_upd = jax.random.split(ts.key)
+        lr = schedule(c.lr_schedule, hp.learning_rate, 0.0, progress)
+        if c.algo == "trpo":
+            ts, upd_metrics = self._trpo_update(ts, batch, hp, lr, k_upd)
+        else:
+            ts, upd_metrics = self._ppo_update(ts, batch, hp, lr, progress, k_upd)
+        obs_stats = normalization.update(ts.obs_stats, traj.raw_obs) if c.normalize_obs else ts.obs_stats
+        episode = self._episode_stats(ts, traj)
+        ts = ts._replace(key=key, obs_stats=obs_stats, iteration=ts.iteration + 1, episode=episode)
+        metrics = dict(upd_metrics,
+                       env_steps=ts.iteration * c.batch_size,
+                       episode_return=episode["return"], episode_length=episode["length"],
+                       episode_distance=episode["distance"],
+                       rollout_reward=jnp.mean(traj.reward), learning_rate=lr,
+                       episodes_completed=jnp.sum(traj.done))
+        return ts, metrics
+
+    def _ppo_update(self, ts, batch: PPOBatch, hp, lr, progress, key):
+        c = self.config
+        ent = schedule(c.ent_schedule, hp.ent_coef, hp.ent_coef_final, progress)
+        beta = imitation_weight(c.beta_schedule, hp.beta0, hp.beta_decay, progress)
+        tx = _adam(hp.max_grad_norm, lr)
+        mb_size = c.batch_size // c.minibatches
+
+        def loss_fn(params, mb, k):
+            pol, val = params
+            return ppo_loss(self.policy(pol), self.value(val), mb, k, clip_eps=hp.clip_eps,
+                            vf_coef=hp.vf_coef, ent_coef=ent, imitation_coef=beta,
+                            normalize_advantage=c.normalize_advantage)
+
+        def epoch(carry, k):
+            params, opt_state = carry
+            k_perm, k_loss = jax.random.split(k)
+            perm = jax.random.permutation(k_perm, c.batch_size)
+            mbs = jax.tree.map(lambda x: x[perm].reshape((c.minibatches, mb_size) + x.shape[1:]), batch)
+
+            def sgd(carry, inp):
+                params, opt_state = carry
+                mb, kk = inp
+                (_, m), g = jax.value_and_grad(loss_fn, has_aux=True)(params, mb, kk)
+                upd, opt_state = tx.update(g, opt_state, params)
+                return (optax.apply_updates(params, upd), opt_state), m
+
+            carry, m = jax.lax.scan(sgd, (params, opt_state),
+                                    (mbs, jax.random.split(k_loss, c.minibatches)))
+            return carry, m
+
+        (params, opt_state), m = jax.lax.scan(epoch, ((ts.policy, ts.value), ts.opt_state),
+                                              jax.random.split(key, c.epochs))
+        metrics = jax.tree.map(jnp.mean, m)
+        metrics.update(imitation_weight=beta, ent_coef=ent)
+        return ts._replace(policy=params[0], value=params[1], opt_state=opt_state), metrics
+
+    def _trpo_update(self, ts, batch: PPOBatch, hp, lr, key):
+        c = self.config
+        adv = batch.advantage
+        if c.normalize_advantage:
+            adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+        new_policy, tm = trpo_step(self.policy(ts.policy), batch.obs, batch.raw_action,
+                                   batch.log_prob, adv, max_kl=hp.max_kl, damping=hp.cg_damping,
+                                   cg_iters=c.cg_iters, backtrack_coef=hp.backtrack_coef,
+                                   max_backtracks=c.max_backtracks)
+        tx = _adam(hp.max_grad_norm, lr)
+        mb_size = c.batch_size // c.minibatches
+
+        def value_loss(params, obs, target):
+            return 0.5 * jnp.mean((jax.vmap(self.value(params))(obs) - target) ** 2)
+
+        def epoch(carry, k):
+            perm = jax.random.permutation(k, c.batch_size).reshape(c.minibatches, mb_size)
+
+            def sgd(carry, idx):
+                params, opt_state = carry
+                loss, g = jax.value_and_grad(value_loss)(params, batch.obs[idx], batch.target[idx])
+                upd, opt_state = tx.update(g, opt_state, params)
+                return (optax.apply_updates(params, upd), opt_state), loss
+
+            return jax.lax.scan(sgd, carry, perm)
+
+        (value, opt_state), losses = jax.lax.scan(epoch, (ts.value, ts.opt_state),
+                                                  jax.random.split(key, c.epochs))
+        metrics = {k: tm[k] for k in ("kl", "accepted", "backtracks", "improvement", "cg_residual")}
+        metrics["value_loss"] = jnp.mean(losses)
+        return ts._replace(policy=eqx.filter(new_policy, eqx.is_array), value=value,
+                           opt_state=opt_state), metrics
+
+    # --- a segment ---------------------------------------------------------------------------------
+    def run_segment(self, ts: TrainState, hp: HParams):
+        """``iterations_per_segment`` training iterations; metrics have a leading iteration axis."""
+        return jax.lax.scan(lambda s, _: self.iteration(s, hp), ts, None,
+                            length=self.iterations_per_segment)
+
+    # --- acting ------------------------------------------------------------------------------------
+    def act(self, policy_params, obs_stats, obs):
+        """Deterministic action for one (raw) observation."""
+        if self.config.normalize_obs:
+            obs = normalization.normalize(obs_stats, obs)
+        return self.policy(policy_params)(obs)
