@@ -45,6 +45,8 @@ def make_env(name: str, *, episode_seconds: float | None = None, auto_reset: boo
 def _register_builtin() -> None:
     from walkerjax.envs.passive_walker import PassiveWalker
     register("passive_walker", PassiveWalker, 10.0)
+    from walkerjax.envs.go1 import Go1
+    register("go1", Go1, 50.0)
 
 
 _register_builtin()
