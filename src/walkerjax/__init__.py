@@ -2,9 +2,10 @@
 
 from walkerjax.config import HParams, TrainConfig, load_config
 from walkerjax.envs import make_env
+from walkerjax.sweep import SweepResult, sweep
 from walkerjax.train import TrainResult, train
 
 __version__ = "0.1.0"
 
-__all__ = ["TrainConfig", "HParams", "load_config", "make_env", "train", "TrainResult",
+__all__ = ["TrainConfig", "HParams", "load_config", "make_env", "train", "TrainResult", "sweep", "SweepResult",
            "__version__"]

@@ -1,0 +1,263 @@
+"""Command line: ``walkerjax <command> ...`` (also ``python -m walkerjax``).
+
+Each subcommand is one ``_add_<name>(subparsers)`` function that builds its parser and sets
+``func`` to a ``cmd_<name>(args) -> int`` handler; list the adder in :data:`COMMANDS`. Handlers
+report usage problems (unknown env, bad option) with :class:`UsageError`, which :func:`main`
+prints as one line and turns into exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import json
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+PROG = "walkerjax"
+
+
+class UsageError(Exception):
+    """A user error: printed as one line, exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (``prog: error: ...``) instead of usage + error."""
+
+    def error(self, message):
+        raise UsageError(f"{message} (see '{self.prog} --help')")
+
+
+# --- shared helpers --------------------------------------------------------------------------
+def log(msg: str) -> None:
+    print(f"[{PROG}] {msg}", flush=True)
+
+
+def parse_value(text: str) -> Any:
+    """A Python literal (``1``, ``0.2``, ``True``, ``'a'``, ``(1, 2)``), else the string itself."""
+    try:
+        return ast.literal_eval(text)
+    except (ValueError, SyntaxError):
+        return text
+
+
+def parse_overrides(pairs: Sequence[str] | None) -> dict[str, Any]:
+    """``["key=value", ...]`` -> ``{key: literal(value)}``."""
+    out: dict[str, Any] = {}
+    for pair in pairs or ():
+        key, sep, value = pair.partition("=")
+        key = key.strip()
+        if not sep or not key.isidentifier():
+            raise UsageError(f"--set expects key=value pairs, got {pair!r}")
+        out[key] = parse_value(value.strip())
+    return out
+
+
+def _flatten(groups) -> list[str]:
+    return [x for g in (groups or ()) for x in (g if isinstance(g, list) else [g])]
+
+
+def check_env_name(name: str) -> None:
+    from walkerjax.envs import available
+    if name not in available():
+        raise UsageError(f"unknown env {name!r}; available envs: {', '.join(available())}")
+
+
+def setup_compilation_cache() -> None:
+    """Persistent XLA cache (MJX compiles take tens of seconds on CPU), unless already configured.
+    Location: ``$WALKERJAX_CACHE_DIR`` or ``~/.cache/walkerjax/jax``; ``WALKERJAX_CACHE_DIR=off``
+    disables it."""
+    import jax
+    if jax.config.jax_compilation_cache_dir:
+        return
+    where = os.environ.get("WALKERJAX_CACHE_DIR", str(Path.home() / ".cache" / PROG / "jax"))
+    if where.lower() in ("", "0", "off", "none", "false"):
+        return
+    try:
+        Path(where).mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return
+    jax.config.update("jax_compilation_cache_dir", where)
+
+
+def environment_info() -> dict[str, Any]:
+    import jax
+    import mujoco
+    info = {"jax_version": jax.__version__, "mujoco_version": mujoco.__version__}
+    try:
+        from importlib.metadata import version
+        info["mujoco_mjx_version"] = version("mujoco-mjx")
+        info["walkerjax_version"] = version("walkerjax")
+    except Exception:  # noqa: BLE001 - metadata is optional (source checkout)
+        pass
+    dev = jax.devices()[0]
+    kind = str(getattr(dev, "device_kind", dev.platform))
+    info["device"] = dev.platform if kind.lower() == dev.platform else f"{dev.platform} ({kind})"
+    info["device_count"] = jax.device_count()
+    return info
+
+
+def print_table(title: str, rows: Sequence[tuple[str, str]]) -> None:
+    width = max(len(k) for k, _ in rows)
+    vwidth = max(len(v) for _, v in rows)
+    line = "-" * (width + vwidth + 5)
+    print(line)
+    print(f"  {title}")
+    print(line)
+    for k, v in rows:
+        print(f"  {k:<{width}}  {v:>{vwidth}}")
+    print(line, flush=True)
+
+
+def write_json(path: Path, obj: dict) -> None:
+    path.write_text(json.dumps(obj, indent=2, sort_keys=False) + "\n")
+
+
+# --- expert ----------------------------------------------------------------------------------
+def _add_expert(sub) -> None:
+    p = sub.add_parser("expert", help="evaluate an env's built-in expert controller",
+                       description="Roll out the env's expert (e.g. the passive walker's FSM) on "
+                                   "seeded episodes; write result.json, gait.png and a video.")
+    p.add_argument("env", help="environment name (see 'walkerjax envs')")
+    p.add_argument("--episodes", type=int, default=100, help="number of episodes (default 100)")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--seed", type=int, default=0, help="PRNG seed of the resets (default 0)")
+    p.add_argument("--seconds", type=float, default=None,
+                   help="episode length in seconds (default: the env's)")
+    p.add_argument("--set", dest="overrides", action="append", nargs="+", metavar="KEY=VALUE",
+                   help="env option override, value parsed as a Python literal (repeatable)")
+    p.add_argument("--video", choices=("auto", "gif", "mp4", "none"), default="auto",
+                   help="video of episode 0: mp4 when an ffmpeg writer is installed (auto), gif, "
+                        "or none")
+    p.add_argument("--render", choices=("auto", "gl", "stick"), default="auto",
+                   help="video frames from MuJoCo's OpenGL renderer, a matplotlib stick figure, "
+                        "or GL with stick fallback (auto)")
+    p.set_defaults(func=cmd_expert)
+
+
+def cmd_expert(args) -> int:
+    from walkerjax.envs import available
+    check_env_name(args.env)
+    if args.episodes < 1:
+        raise UsageError(f"--episodes must be >= 1, got {args.episodes}")
+    overrides = parse_overrides(_flatten(args.overrides))
+    setup_compilation_cache()
+
+    import numpy as np
+
+    from walkerjax import evaluation, viz
+
+    try:
+        env = evaluation.get_eval_env(args.env, args.seconds, **overrides)
+    except (ValueError, TypeError) as e:
+        raise UsageError(str(e).splitlines()[0]) from None
+    if not callable(getattr(env.unwrapped, "expert_action", None)):
+        with_expert = [n for n in available() if _has_expert(n)]
+        raise UsageError(f"env {args.env!r} has no expert controller (expert_action); envs with "
+                         f"an expert: {', '.join(with_expert) or 'none'}")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    info = environment_info()
+    log(f"env {args.env} ({env.dt * 1000:g} ms control step, "
+        f"{evaluation.episode_length(env)} steps per episode) on {info['device']}; the first "
+        "MJX compile takes ~30 s on CPU, later runs hit the compilation cache")
+    t0 = time.perf_counter()
+    summary, traj = evaluation.evaluate(args.env, "expert", episodes=args.episodes,
+                                        seed=args.seed, env_overrides=overrides,
+                                        record_qpos=True, episode_seconds=args.seconds, log=log)
+    elapsed = time.perf_counter() - t0
+    dt = summary["dt"]
+
+    result = {k: summary[k] for k in evaluation.SUMMARY_KEYS}
+    result.update(env=args.env, seed=args.seed, policy="expert", dt=dt,
+                  episode_seconds=float(evaluation.episode_length(env) * dt),
+                  overrides={k: (v if isinstance(v, (int, float, str, bool, type(None)))
+                                 else repr(v)) for k, v in overrides.items()},
+                  **info, eval_seconds=round(elapsed, 2))
+    print_table(f"{args.env} expert, {args.episodes} episodes (seed {args.seed})", [
+        ("episodes", f"{result['episodes']}"),
+        ("mean distance [m]", f"{result['mean_distance']:.3f} +- {result['std_distance']:.3f}"),
+        ("mean speed [m/s]", f"{result['mean_speed']:.3f}"),
+        ("fall rate", f"{result['fall_rate']:.1%}"),
+        ("mean return", f"{result['mean_return']:.3f}"),
+        ("mean episode length [s]", f"{result['mean_length_s']:.2f}"),
+        ("wall time (compile + rollout) [s]", f"{elapsed:.1f}"),
+    ])
+
+    gait = viz.gait_figure(traj, dt, 0, out / "gait.png", model=env,
+                           title=f"{args.env}: expert, episode 0 (seed {args.seed})")
+    log(f"wrote {gait}")
+    if args.video != "none":
+        n = int(np.asarray(traj["alive"])[:, 0].sum())
+        qpos = np.concatenate([traj["qpos0"][0][None], traj["qpos"][:n, 0]])
+        suffix = ".gif" if args.video == "gif" else ".mp4"
+        if args.video == "mp4" and not viz.mp4_available():
+            log("no ffmpeg writer (pip install imageio-ffmpeg) - writing a GIF instead")
+        log(f"rendering episode 0 ({n * dt:.1f} s)...")
+        t1 = time.perf_counter()
+        try:
+            video = viz.render_video(env, qpos, out / f"episode{suffix}", method=args.render)
+        except RuntimeError as e:
+            raise UsageError(str(e)) from None
+        method = viz.last_render_method
+        how = (f"MuJoCo OpenGL renderer, MUJOCO_GL={method[3:]}" if method.startswith("gl:")
+               else "matplotlib stick figure")
+        log(f"wrote {video} ({how}; {time.perf_counter() - t1:.1f} s)")
+        result.update(video=os.path.basename(video), video_renderer=method)
+    write_json(out / "result.json", result)
+    log(f"wrote {out / 'result.json'}")
+    return 0
+
+
+def _has_expert(name: str) -> bool:
+    from walkerjax import envs
+    ctor = envs._REGISTRY[name][0]   # noqa: SLF001 - the class tells without building the env
+    return callable(getattr(ctor, "expert_action", None))
+
+
+# --- envs ------------------------------------------------------------------------------------
+def _add_envs(sub) -> None:
+    p = sub.add_parser("envs", help="list the registered environments")
+    p.set_defaults(func=cmd_envs)
+
+
+def cmd_envs(args) -> int:
+    from walkerjax.envs import available
+    for name in available():
+        print(f"{name}{'  (expert)' if _has_expert(name) else ''}")
+    return 0
+
+
+# --- entry point -----------------------------------------------------------------------------
+# One adder per subcommand: it builds the subparser and sets ``func``.
+COMMANDS: list[Callable[[Any], None]] = [_add_expert, _add_envs]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog=PROG, description="JAX legged-locomotion RL on MuJoCo MJX")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    for add in COMMANDS:
+        add(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Runs the command line; returns 0 on success, raises ``SystemExit(2)`` on usage errors."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        return int(args.func(args) or 0)
+    except UsageError as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr, flush=True)
+        raise SystemExit(2) from None
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        raise SystemExit(130) from None
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,301 @@
+"""Policy evaluation: batched, jitted episode rollouts and their summary statistics.
+
+:func:`rollout` runs ``num_envs`` environments side by side for ``num_steps`` control steps in ONE
+jitted ``lax.scan``; each environment plays exactly one episode (the env must be built with
+``make_env(..., auto_reset=False)``) and is frozen after its first ``done``, so nothing is counted
+past the end of an episode. :func:`summarize` turns the trajectory into per-episode numbers
+(distance, speed, falls, return) and :func:`evaluate` does both from an env name.
+
+Trajectory layout (numpy, time-major): ``traj[k][t, i]`` is step ``t`` of env ``i``.
+
+=====================  ===========  ======================================================
+key                    shape        meaning
+=====================  ===========  ======================================================
+``reward``             (T, N)       reward of step t (0 once the episode is over)
+``done``               (T, N)       1 at the step the episode ended (termination or time)
+``truncation``         (T, N)       1 where the episode ended by the time limit only
+``alive``              (T, N)       1 where step t belongs to the episode (mask)
+``x_position`` ...     (T, N)       every entry of the env's ``metrics`` after step t
+``action``             (T, N, A)    action taken at step t
+``obs``                (T, N, O)    observation the action was computed from (before step t)
+``x0``                 (N,)         ``x_position`` at reset
+``qpos``               (T, N, nq)   joint positions after step t (``record_qpos=True``)
+``qvel``               (T, N, nv)   joint velocities after step t (``record_qpos=True``)
+``qpos0``              (N, nq)      joint positions at reset (``record_qpos=True``)
+``foot_heights``       (T, N, F)    foot heights, if the env has ``foot_heights(data)``
+``foot_contact``       (T, N, F)    foot-ground contact (0/1), if the env provides it
+=====================  ===========  ======================================================
+
+Contact signal: an env may define ``foot_contact(data)`` or ``foot_contacts(data)`` -> (F,) (any
+dtype, nonzero = contact);
+otherwise, if it has ``foot_heights(data)``, contact is ``height < threshold`` with the threshold
+from ``env.foot_contact_height`` or the expert's ``expert_params.contact_height``.
+
+Compiled programs are cached per (env object, policy structure, shapes); a policy that is a pytree
+(an ``equinox.Module`` or ``jax.tree_util.Partial`` holding its weights) has its arrays traced, so
+evaluating new weights of the same network reuses the compiled program. Plain closures are static:
+each new closure compiles anew.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Callable
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from walkerjax.envs import make_env
+from walkerjax.envs.base import Env, State
+from walkerjax.envs.wrappers import AutoResetWrapper, EpisodeWrapper, VmapWrapper
+
+PolicyFn = Callable[[State], jax.Array]
+SUMMARY_KEYS = ("episodes", "mean_distance", "std_distance", "mean_speed", "fall_rate",
+                "mean_return", "mean_length_s")
+_RESERVED = {"reward", "done", "truncation", "alive", "action", "obs", "x0", "qpos", "qvel",
+             "qpos0", "foot_heights", "foot_contact"}
+
+_PROGRAMS: dict = {}
+_MAX_PROGRAMS = 16
+_ENVS: dict = {}
+
+
+# --- helpers ---------------------------------------------------------------------------------
+def _wrapper_chain(env: Env):
+    e = env
+    while True:
+        yield e
+        inner = e.__dict__.get("env") if hasattr(e, "__dict__") else None
+        if inner is None:
+            return
+        e = inner
+
+
+def _check_env(env: Env) -> None:
+    for e in _wrapper_chain(env):
+        if isinstance(e, AutoResetWrapper):
+            raise ValueError("rollout needs an env without auto-reset: build it with "
+                             "make_env(name, auto_reset=False)")
+        if isinstance(e, VmapWrapper):
+            raise ValueError("rollout batches the env itself: pass the unbatched env, not a "
+                             "VmapWrapper")
+
+
+def episode_length(env: Env) -> int | None:
+    """The env's episode limit in control steps (from its ``EpisodeWrapper``), or None."""
+    for e in _wrapper_chain(env):
+        if isinstance(e, EpisodeWrapper):
+            return e.episode_length
+    return None
+
+
+def _contact_fns(raw: Env):
+    """(heights_fn, contact_fn) of an env, either None when the env does not provide it."""
+    heights = getattr(raw, "foot_heights", None)
+    contact = getattr(raw, "foot_contact", None) or getattr(raw, "foot_contacts", None)
+    if contact is None and heights is not None:
+        thr = getattr(raw, "foot_contact_height", None)
+        if thr is None:
+            thr = getattr(getattr(raw, "expert_params", None), "contact_height", None)
+        if thr is not None:
+            contact = lambda data, _t=float(thr): heights(data) < _t  # noqa: E731
+    return heights, contact
+
+
+def _hashable(obj) -> Any:
+    try:
+        hash(obj)
+        return obj
+    except TypeError:
+        return ("id", id(obj))
+
+
+def _freeze(new: State, old: State, keep: jax.Array) -> State:
+    """``new`` where ``keep`` (a scalar: inside vmap), else ``old``."""
+    pick = lambda a, b: jnp.where(keep, a, b)  # noqa: E731
+    data = new.pipeline_state
+    if hasattr(data, "where"):   # mjx.Data: handles the Warp backend's unbatched buffers
+        data = data.where(jnp.logical_not(keep), old.pipeline_state)
+    else:
+        data = jax.tree.map(pick, data, old.pipeline_state)
+    return new.replace(pipeline_state=data, obs=pick(new.obs, old.obs),
+                       reward=pick(new.reward, old.reward), done=pick(new.done, old.done),
+                       metrics=jax.tree.map(pick, new.metrics, old.metrics),
+                       info=jax.tree.map(pick, new.info, old.info))
+
+
+def _build_program(env: Env, policy_static, num_envs: int, num_steps: int, record_qpos: bool):
+    raw = env.unwrapped
+    heights_fn, contact_fn = _contact_fns(raw)
+
+    def one_step(policy, state: State, alive: jax.Array):
+        action = policy(state)
+        new = env.step(state, action)
+        new = _freeze(new, state, alive > 0)
+        data = new.pipeline_state
+        out = {"reward": new.reward * alive, "done": new.done * alive,
+               "truncation": new.info.get("truncation", jnp.zeros(())) * alive,
+               "alive": alive, "action": action, "obs": state.obs}
+        for k, v in new.metrics.items():
+            if k not in _RESERVED:
+                out[k] = v
+        if record_qpos:
+            out["qpos"] = data.qpos
+            out["qvel"] = data.qvel
+        if heights_fn is not None:
+            out["foot_heights"] = heights_fn(data)
+        if contact_fn is not None:
+            out["foot_contact"] = jnp.asarray(contact_fn(data)).astype(jnp.float32)
+        next_alive = alive * (1.0 - (new.done > 0).astype(alive.dtype))
+        return new, next_alive, out
+
+    def program(policy_dyn, key):
+        policy = eqx.combine(policy_dyn, policy_static)
+        keys = jax.random.split(key, num_envs)
+        state0 = jax.vmap(env.reset)(keys)
+        alive0 = jnp.ones((num_envs,), jnp.float32)
+
+        def body(carry, _):
+            state, alive = carry
+            state, alive, out = jax.vmap(one_step, in_axes=(None, 0, 0))(policy, state, alive)
+            return (state, alive), out
+
+        _, traj = jax.lax.scan(body, (state0, alive0), None, length=num_steps)
+        traj["x0"] = state0.metrics["x_position"]
+        if record_qpos:
+            traj["qpos0"] = state0.pipeline_state.qpos
+        return traj
+
+    return jax.jit(program)
+
+
+# --- API -------------------------------------------------------------------------------------
+def rollout(env: Env, policy_fn: PolicyFn, key: jax.Array, num_envs: int,
+            num_steps: int | None = None, record_qpos: bool = False,
+            log: Callable[[str], None] | None = None) -> dict[str, np.ndarray]:
+    """Runs ``num_envs`` single episodes of ``env`` under ``policy_fn`` for ``num_steps`` steps.
+
+    ``env`` is an unbatched env built with ``make_env(name, auto_reset=False)``;
+    ``policy_fn(state)`` maps ONE env's State to its action (e.g. ``env.unwrapped.expert_action``).
+    ``num_steps`` defaults to the env's episode limit. ``key`` seeds the resets (one split per
+    env). ``record_qpos`` also records ``qpos``/``qvel`` (and ``qpos0``). ``log`` receives
+    progress lines (compile / run times). Returns the numpy trajectory described in the module
+    docstring.
+    """
+    _check_env(env)
+    if num_steps is None:
+        num_steps = episode_length(env)
+        if num_steps is None:
+            raise ValueError("num_steps is required for an env without an episode limit")
+    num_envs, num_steps = int(num_envs), int(num_steps)
+    if num_envs < 1 or num_steps < 1:
+        raise ValueError(f"num_envs and num_steps must be >= 1, got {num_envs}, {num_steps}")
+    policy_dyn, policy_static = eqx.partition(policy_fn, eqx.is_array)
+    leaves, treedef = jax.tree.flatten(policy_static)
+    cache_key = (id(env), treedef, tuple(_hashable(x) for x in leaves), num_envs, num_steps,
+                 bool(record_qpos))
+    entry = _PROGRAMS.get(cache_key)
+    if entry is None or entry[0] is not env:
+        t0 = time.perf_counter()
+        if log:
+            log(f"compiling rollout program ({num_envs} envs x {num_steps} steps)...")
+        jitted = _build_program(env, policy_static, num_envs, num_steps, record_qpos)
+        compiled = jitted.lower(policy_dyn, key).compile()
+        if log:
+            log(f"compiled in {time.perf_counter() - t0:.1f} s")
+        if len(_PROGRAMS) >= _MAX_PROGRAMS:
+            _PROGRAMS.pop(next(iter(_PROGRAMS)))
+        entry = (env, compiled)   # keeps env alive so its id cannot be reused
+        _PROGRAMS[cache_key] = entry
+    t0 = time.perf_counter()
+    if log:
+        log(f"rolling out {num_envs} episodes ({num_steps} steps, {num_steps * env.dt:.1f} s "
+            "of sim each)...")
+    traj = jax.device_get(entry[1](policy_dyn, key))
+    traj = {k: np.asarray(v) for k, v in traj.items()}
+    if log:
+        log(f"rolled out in {time.perf_counter() - t0:.1f} s")
+    return traj
+
+
+def episode_stats(traj: dict[str, np.ndarray], dt: float) -> dict[str, np.ndarray]:
+    """Per-episode arrays: ``length`` (steps), ``time`` [s], ``distance`` [m], ``speed`` [m/s],
+    ``fell`` (bool), ``return``."""
+    alive = np.asarray(traj["alive"], np.float64)
+    T = alive.shape[0]
+    length = alive.sum(0)
+    n = alive.shape[1]
+    last = np.clip(length.astype(int) - 1, 0, T - 1)
+    x = np.asarray(traj["x_position"], np.float64)
+    x_end = x[last, np.arange(n)]
+    x0 = np.asarray(traj["x0"], np.float64) if "x0" in traj else x[0]
+    distance = np.where(length > 0, x_end - x0, 0.0)
+    time_s = length * dt
+    speed = np.where(time_s > 0, distance / np.maximum(time_s, 1e-12), 0.0)
+    done = np.asarray(traj["done"], np.float64) * alive
+    if "truncation" in traj:
+        terminated = done * (1.0 - np.asarray(traj["truncation"], np.float64))
+        fell = terminated.sum(0) > 0
+    else:   # no truncation flag: an episode that ended before the last recorded step fell
+        fell = (done.sum(0) > 0) & (length < T)
+    ret = (np.asarray(traj["reward"], np.float64) * alive).sum(0)
+    return {"length": length, "time": time_s, "distance": distance, "speed": speed,
+            "fell": fell, "return": ret}
+
+
+def summarize(traj: dict[str, np.ndarray], dt: float) -> dict[str, float]:
+    """Episode statistics of a :func:`rollout` trajectory (control period ``dt`` seconds).
+
+    ``mean_speed`` is each episode's distance over its survived time, averaged over episodes;
+    ``fall_rate`` is the fraction of episodes terminated before the time limit; distances are
+    torso ``x_position`` at the episode's last step minus at reset.
+    """
+    s = episode_stats(traj, dt)
+    return {"episodes": int(s["length"].shape[0]),
+            "mean_distance": float(np.mean(s["distance"])),
+            "std_distance": float(np.std(s["distance"])),
+            "mean_speed": float(np.mean(s["speed"])),
+            "fall_rate": float(np.mean(s["fell"])),
+            "mean_return": float(np.mean(s["return"])),
+            "mean_length_s": float(np.mean(s["time"]))}
+
+
+def _overrides_key(overrides: dict) -> tuple:
+    return tuple(sorted((k, _hashable(v)) for k, v in overrides.items()))
+
+
+def get_eval_env(env_name: str, episode_seconds: float | None = None, **overrides) -> Env:
+    """A memoised ``make_env(env_name, auto_reset=False, ...)``, so repeated evaluations of the
+    same configuration in one process reuse the compiled rollout program."""
+    key = (env_name, episode_seconds, _overrides_key(overrides))
+    env = _ENVS.get(key)
+    if env is None:
+        env = make_env(env_name, episode_seconds=episode_seconds, auto_reset=False, **overrides)
+        _ENVS[key] = env
+    return env
+
+
+def evaluate(env_name: str, policy_fn: PolicyFn | str = "expert", episodes: int = 100,
+             seed: int = 0, env_overrides: dict | None = None, record_qpos: bool = False,
+             episode_seconds: float | None = None,
+             log: Callable[[str], None] | None = None) -> tuple[dict, dict]:
+    """Evaluates ``policy_fn`` on ``episodes`` seeded episodes of ``env_name``.
+
+    ``policy_fn`` is a callable of one env State, or ``"expert"`` for the env's built-in expert
+    (``env.unwrapped.expert_action``). Returns ``(summary, traj)``: :func:`summarize`'s dict (plus
+    ``dt``) and the :func:`rollout` trajectory.
+    """
+    env = get_eval_env(env_name, episode_seconds, **(env_overrides or {}))
+    if isinstance(policy_fn, str):
+        if policy_fn != "expert":
+            raise ValueError(f"unknown policy {policy_fn!r}: pass a callable or 'expert'")
+        if not callable(getattr(env.unwrapped, "expert_action", None)):
+            raise ValueError(f"env {env_name!r} has no expert_action")
+        policy_fn = env.unwrapped.expert_action
+    traj = rollout(env, policy_fn, jax.random.key(seed), episodes, record_qpos=record_qpos,
+                   log=log)
+    summary = summarize(traj, env.dt)
+    summary["dt"] = float(env.dt)
+    return summary, traj

@@ -1,0 +1,188 @@
+"""Tests for walkerjax.evaluation, walkerjax.viz and the ``walkerjax expert`` command (CPU).
+
+MJX programs compiled here: the 8-env x 10 s expert rollout and the CLI's 2-env x 2 s rollout
+(both land in the persistent compilation cache set up by conftest.py). The masking logic is
+checked on a tiny pure-JAX env that compiles instantly.
+"""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from walkerjax import cli, evaluation, viz
+from walkerjax.envs import available
+from walkerjax.envs.base import Env, State
+from walkerjax.envs.wrappers import EpisodeWrapper
+
+
+# --- a toy env: x += action each step; "falls" (terminates) once x >= 3 -------------------------
+class _Toy(Env):
+    dt = 0.5
+    observation_size = 1
+    action_size = 1
+
+    def reset(self, key):
+        x = jnp.zeros(())
+        return State(pipeline_state=x, obs=x[None], reward=jnp.zeros(()), done=jnp.zeros(()),
+                     metrics={"x_position": x, "forward_velocity": jnp.zeros(())},
+                     info={"speed": jax.random.choice(key, jnp.array([0.5, 1.0]))})
+
+    def step(self, state, action):
+        x = state.pipeline_state + action[0]
+        return state.replace(pipeline_state=x, obs=x[None], reward=jnp.ones(()),
+                             done=(x >= 3.0).astype(jnp.float32),
+                             metrics={"x_position": x, "forward_velocity": action[0] / self.dt})
+
+
+def test_rollout_freezes_done_envs_and_summarizes():
+    env = EpisodeWrapper(_Toy(), episode_length=5)
+    policy = lambda s: s.info["speed"][None]  # noqa: E731
+    traj = evaluation.rollout(env, policy, jax.random.key(0), num_envs=16, num_steps=8)
+    assert traj["reward"].shape == (8, 16) and traj["obs"].shape == (8, 16, 1)
+    speeds = traj["action"][0, :, 0]
+    assert set(np.unique(speeds)) == {0.5, 1.0}
+    fast = speeds == 1.0
+    # fast envs reach x = 3 at step 3 and fall; slow ones run out the 5-step limit (truncation)
+    np.testing.assert_array_equal(traj["alive"][:, fast].sum(0), 3)
+    np.testing.assert_array_equal(traj["alive"][:, ~fast].sum(0), 5)
+    assert np.all(np.diff(traj["alive"], axis=0) <= 0)
+    np.testing.assert_array_equal(traj["reward"].sum(0), np.where(fast, 3, 5))
+    np.testing.assert_array_equal(traj["done"].sum(0), 1)
+    np.testing.assert_array_equal(traj["truncation"].sum(0), np.where(fast, 0, 1))
+    # frozen after done: x stays at its terminal value
+    np.testing.assert_allclose(traj["x_position"][-1], np.where(fast, 3.0, 2.5))
+    s = evaluation.summarize(traj, env.dt)
+    f = fast.mean()
+    assert s["episodes"] == 16
+    np.testing.assert_allclose(s["fall_rate"], f)
+    np.testing.assert_allclose(s["mean_distance"], 3.0 * f + 2.5 * (1 - f))
+    np.testing.assert_allclose(s["mean_speed"], 3.0 / 1.5 * f + 2.5 / 2.5 * (1 - f))
+    np.testing.assert_allclose(s["mean_return"], 3 * f + 5 * (1 - f))
+    np.testing.assert_allclose(s["mean_length_s"], 1.5 * f + 2.5 * (1 - f))
+    with pytest.raises(ValueError, match="auto_reset=False"):
+        from walkerjax.envs.wrappers import AutoResetWrapper
+        evaluation.rollout(AutoResetWrapper(env), policy, jax.random.key(0), 2, 3)
+
+
+def _hand_traj():
+    """3 episodes, 4 steps, dt 0.5 s: ep 0 runs out the time limit at step 4 (truncation),
+    ep 1 falls at step 2, ep 2 is still running when the recording stops."""
+    alive = np.array([[1, 1, 1], [1, 1, 1], [1, 0, 1], [1, 0, 1]], float)
+    done = np.array([[0, 0, 0], [0, 1, 0], [0, 0, 0], [1, 0, 0]], float)
+    trunc = np.array([[0, 0, 0], [0, 0, 0], [0, 0, 0], [1, 0, 0]], float)
+    x = np.array([[0.5, 1.2, 0.1], [1.0, 1.4, 0.2], [1.5, 1.4, 0.3], [2.0, 1.4, 0.4]])
+    reward = np.array([[1, 2, 0], [1, 2, 0], [1, 9, 0], [1, 9, 1]], float)   # 9s are masked
+    return {"alive": alive, "done": done, "truncation": trunc, "x_position": x,
+            "x0": np.array([0.0, 1.0, 0.0]), "reward": reward}
+
+
+def test_summarize_hand_computed():
+    traj = _hand_traj()
+    s = evaluation.summarize(traj, dt=0.5)
+    dist = np.array([2.0, 0.4, 0.4])          # x at the last alive step - x0
+    time_s = np.array([2.0, 1.0, 2.0])
+    assert s["episodes"] == 3
+    np.testing.assert_allclose(s["mean_distance"], dist.mean())
+    np.testing.assert_allclose(s["std_distance"], dist.std())
+    np.testing.assert_allclose(s["mean_speed"], np.mean(dist / time_s))   # (1 + .4 + .2) / 3
+    np.testing.assert_allclose(s["fall_rate"], 1 / 3)
+    np.testing.assert_allclose(s["mean_return"], (4 + 4 + 1) / 3)
+    np.testing.assert_allclose(s["mean_length_s"], 5.0 / 3)
+    # without the truncation flag a done at the last recorded step counts as the time limit
+    del traj["truncation"]
+    np.testing.assert_allclose(evaluation.summarize(traj, dt=0.5)["fall_rate"], 1 / 3)
+
+
+def test_fsm_expert_walks():
+    summary, traj = evaluation.evaluate("passive_walker", "expert", episodes=8, seed=0)
+    assert summary["episodes"] == 8
+    assert traj["reward"].shape == (2000, 8)          # 10 s at 200 Hz
+    assert traj["foot_heights"].shape == (2000, 8, 2)
+    assert traj["foot_contact"].shape == (2000, 8, 2)
+    assert summary["fall_rate"] <= 0.125, summary
+    assert summary["mean_speed"] >= 0.3, summary
+    # both feet take steps: each foot has several separate stance phases
+    c = traj["foot_contact"][:, 0]
+    touchdowns = (np.diff(c, axis=0) > 0).sum(0)
+    assert np.all(touchdowns >= 3), touchdowns
+
+
+def test_cli_expert_writes_outputs(tmp_path, capsys):
+    out = tmp_path / "expert"
+    rc = cli.main(["expert", "passive_walker", "--episodes", "2", "--seconds", "2",
+                   "--out", str(out)])
+    assert rc == 0
+    result = json.loads((out / "result.json").read_text())
+    for k in ("episodes", "mean_distance", "std_distance", "mean_speed", "fall_rate", "env",
+              "seed", "jax_version", "mujoco_version", "device"):
+        assert k in result, k
+    assert result["episodes"] == 2 and result["env"] == "passive_walker"
+    assert 0.0 <= result["fall_rate"] <= 1.0
+    assert (out / "gait.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    video = out / result["video"]
+    assert video.name in ("episode.gif", "episode.mp4") and video.stat().st_size > 1000
+    text = capsys.readouterr().out
+    assert "mean speed" in text and "wrote" in text
+
+
+def test_cli_unknown_env_exits_2(capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main(["expert", "no_such_env", "--episodes", "2", "--out", "/tmp/unused"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "no_such_env" in err
+    for name in available():
+        assert name in err
+
+
+def test_cli_bad_option_exits_2(capsys, tmp_path):
+    for argv in (["--set", "no_such_option=1"], ["--set", "ctrl_hz"], ["--bogus"]):
+        with pytest.raises(SystemExit) as e:
+            cli.main(["expert", "passive_walker", "--out", str(tmp_path)] + argv)
+        assert e.value.code == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and err.startswith("walkerjax: error:"), err
+
+
+def test_parse_overrides():
+    assert cli.parse_overrides(["a=1", "b=0.5", "c=True", "d=hello", "e=(1, 2)"]) == {
+        "a": 1, "b": 0.5, "c": True, "d": "hello", "e": (1, 2)}
+
+
+def test_stick_figure_video_and_learning_curve(tmp_path):
+    env = evaluation.get_eval_env("passive_walker")
+    T = 21
+    qpos = np.zeros((T, env.mj_model.nq))
+    qpos[:, 0] = np.linspace(0, 0.5, T)
+    qpos[:, 4] = 0.4 * np.sin(np.linspace(0, 3, T))
+    path = viz.render_video(env, qpos, tmp_path / "stick.mp4", fps=20, width=160, height=120,
+                            dt=0.05, method="stick")
+    assert viz.last_render_method == "stick"
+    from PIL import Image
+    with Image.open(path) as im:
+        assert im.size == (160, 120) and im.n_frames == 21
+    png = viz.learning_curve({"env_steps": [0, 10, 20], "episode_return": [0.0, 1.0, 3.0]},
+                             tmp_path / "curve.png")
+    assert open(png, "rb").read(4) == b"\x89PNG"
+
+
+def test_pytree_policy_reuses_compiled_program():
+    import equinox as eqx
+
+    class Gain(eqx.Module):
+        k: jax.Array
+
+        def __call__(self, state):
+            return self.k * jnp.ones((1,))
+
+    env = EpisodeWrapper(_Toy(), episode_length=4)
+    t1 = evaluation.rollout(env, Gain(jnp.asarray(0.5)), jax.random.key(0), 3, 4)
+    n_programs = len(evaluation._PROGRAMS)
+    t2 = evaluation.rollout(env, Gain(jnp.asarray(1.0)), jax.random.key(0), 3, 4)
+    assert len(evaluation._PROGRAMS) == n_programs     # new weights, same compiled program
+    np.testing.assert_allclose(t1["x_position"][-1], 2.0)
+    np.testing.assert_allclose(t2["x_position"][-1], 3.0)
+    np.testing.assert_allclose(t2["alive"].sum(0), 3)
