@@ -49,4 +49,4 @@ def save_params(out: Path, params: Any) -> Path:
 
 def load_params(out: Path, like: Any) -> Any:
     with ocp.StandardCheckpointer() as c:
-        return c.restore((Path(out) / "params").resolve(), jax.device_get(like))
+        return c.restore((Path(out) / "params").resolve(), like)

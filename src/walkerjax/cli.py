@@ -9,13 +9,14 @@ prints as one line and turns into exit code 2.
 from __future__ import annotations
 
 import argparse
-import ast
 import json
 import os
 import sys
 import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
+
+from walkerjax.config import parse_value
 
 PROG = "walkerjax"
 
@@ -34,14 +35,6 @@ class _Parser(argparse.ArgumentParser):
 # --- shared helpers --------------------------------------------------------------------------
 def log(msg: str) -> None:
     print(f"[{PROG}] {msg}", flush=True)
-
-
-def parse_value(text: str) -> Any:
-    """A Python literal (``1``, ``0.2``, ``True``, ``'a'``, ``(1, 2)``), else the string itself."""
-    try:
-        return ast.literal_eval(text)
-    except (ValueError, SyntaxError):
-        return text
 
 
 def parse_overrides(pairs: Sequence[str] | None) -> dict[str, Any]:
@@ -213,9 +206,166 @@ def cmd_expert(args) -> int:
 
 
 def _has_expert(name: str) -> bool:
-    from walkerjax import envs
-    ctor = envs._REGISTRY[name][0]   # noqa: SLF001 - the class tells without building the env
-    return callable(getattr(ctor, "expert_action", None))
+    from walkerjax.envs import has_expert
+    return has_expert(name)
+
+
+
+# --- train / sweep / eval --------------------------------------------------------------------
+def _add_config_args(p) -> None:
+    p.add_argument("env", help="environment name (see 'walkerjax envs')")
+    p.add_argument("--config", help="YAML or JSON file of TrainConfig fields")
+    p.add_argument("--set", dest="overrides", action="append", nargs="+", metavar="KEY=VALUE",
+                   help="TrainConfig field (or env.OPTION) override, value parsed as a Python "
+                        "literal (repeatable), e.g. --set total_steps=200000 learning_rate=1e-3")
+    p.add_argument("--out", help="output directory (default: runs/<env>-<algo>)")
+
+
+def _load_train_config(args):
+    from walkerjax.config import TrainConfig, apply_overrides, from_dict, load_config
+    check_env_name(args.env)
+    try:
+        cfg, grid = TrainConfig(), {}
+        if args.config:
+            cfg, grid = load_config(args.config, with_grid=True)
+        cfg = from_dict({"env": args.env}, cfg)
+        cfg = apply_overrides(cfg, _flatten(args.overrides))
+        out = args.out or f"runs/{cfg.env}-{cfg.algo}"
+        return cfg.replace(out_dir=out).validate(), grid
+    except (ValueError, TypeError, OSError) as e:
+        raise UsageError(str(e).splitlines()[0]) from None
+
+
+def _add_train(sub) -> None:
+    p = sub.add_parser("train", help="train a policy (PPO, TRPO or BC) on an env",
+                       description="One compiled training program run in segments; writes "
+                                   "config, versions, metrics.csv, learning_curve.png, result.json, "
+                                   "orbax checkpoints, then evaluates the policy (eval.json, video).")
+    _add_config_args(p)
+    p.add_argument("--resume", action="store_true", help="continue from the last checkpoint in --out")
+    p.add_argument("--eval-episodes", type=int, default=8, help="deterministic eval episodes (0: skip)")
+    p.add_argument("--video", choices=("auto", "gif", "mp4", "none"), default="auto")
+    p.set_defaults(func=cmd_train)
+
+
+def cmd_train(args) -> int:
+    cfg, _ = _load_train_config(args)
+    setup_compilation_cache()
+    from walkerjax.train import train
+    log(f"training {cfg.algo} on {cfg.env}: {cfg.iterations * cfg.batch_size:,d} env steps "
+        f"({cfg.num_envs} envs x {cfg.rollout_length} steps x {cfg.iterations} iterations) "
+        f"in {cfg.num_segments} segments; compiling first (a minute on CPU)...")
+    result = train(cfg, progress=True, resume=args.resume)
+    rows = [("compile [s]", f"{result.compile_seconds:.1f}"),
+            ("wall [s]", f"{result.wall_seconds:.1f}")]
+    if result.metrics:
+        rows += [("env steps", f"{int(result.metrics['env_steps'][-1]):,d}"),
+                 ("final episode return", f"{result.final_return:.3f}"),
+                 ("steady-state env steps/s", f"{result.steps_per_second:,.0f}")]
+    if result.bc_metrics:
+        r2 = ", ".join(f"{v:.3f}" for v in result.bc_metrics["bc_test_r2"])
+        rows.append(("BC held-out R^2 per action", r2))
+    print_table(f"{cfg.algo} on {cfg.env}", rows)
+    log(f"wrote {cfg.out_dir}/ (config.json, metrics.csv, learning_curve.png, result.json, checkpoints)")
+    if args.eval_episodes > 0:
+        _evaluate_run(result.program, result.params, Path(cfg.out_dir), args.eval_episodes,
+                      args.video)
+    return 0
+
+
+def _evaluate_run(program, params, out: Path, episodes: int, video: str, seed: int = 1) -> dict:
+    from walkerjax import evaluation, viz
+    import numpy as np
+    cfg = program.config
+    policy = lambda state: program.act(params["policy"], params["obs_stats"], state.obs)  # noqa: E731
+    log(f"evaluating the deterministic policy on {episodes} episodes...")
+    summary, traj = evaluation.evaluate(cfg.env, policy, episodes=episodes, seed=seed,
+                                        env_overrides=dict(cfg.env_overrides), record_qpos=True,
+                                        episode_seconds=cfg.episode_seconds)
+    result = {k: summary[k] for k in evaluation.SUMMARY_KEYS}
+    print_table(f"evaluation, {episodes} episodes", [
+        ("mean distance [m]", f"{result['mean_distance']:.3f} +- {result['std_distance']:.3f}"),
+        ("mean speed [m/s]", f"{result['mean_speed']:.3f}"),
+        ("fall rate", f"{result['fall_rate']:.1%}")])
+    env = evaluation.get_eval_env(cfg.env, cfg.episode_seconds, **dict(cfg.env_overrides))
+    viz.gait_figure(traj, summary["dt"], 0, out / "eval_gait.png", model=env, title=f"{cfg.env}: policy")
+    if video != "none":
+        n = int(np.asarray(traj["alive"])[:, 0].sum())
+        qpos = np.concatenate([traj["qpos0"][0][None], traj["qpos"][:n, 0]])
+        suffix = ".gif" if video == "gif" or not viz.mp4_available() else ".mp4"
+        result["video"] = os.path.basename(viz.render_video(env, qpos, out / f"eval_episode{suffix}"))
+    write_json(out / "eval.json", result)
+    log(f"wrote {out / 'eval.json'}, {out / 'eval_gait.png'}" + (f", {out / result['video']}" if "video" in result else ""))
+    return result
+
+
+def _add_sweep(sub) -> None:
+    p = sub.add_parser("sweep", help="run a hyperparameter grid as vmapped compiled calls",
+                       description="Seeds and numeric hyperparameters are vmapped in one compiled "
+                                   "call; static axes (arch, num_envs, ...) give one call each. "
+                                   "Writes sweep.csv, sweep.json and sweep.png.")
+    _add_config_args(p)
+    p.add_argument("--grid", action="append", nargs="+", metavar="KEY=V1,V2",
+                   help="grid axis, e.g. --grid seed=0,1,2 learning_rate=1e-3,1e-4 (adds to the "
+                        "config file's 'grid' mapping)")
+    p.add_argument("--devices", type=int, default=None,
+                   help="shard the jobs over the first N local devices (default: all)")
+    p.add_argument("--chunk-size", type=int, default=None, help="max jobs per compiled call")
+    p.set_defaults(func=cmd_sweep)
+
+
+def cmd_sweep(args) -> int:
+    cfg, grid = _load_train_config(args)
+    for spec in _flatten(args.grid):
+        key, sep, values = spec.partition("=")
+        if not sep or not values:
+            raise UsageError(f"--grid expects key=v1,v2,..., got {spec!r}")
+        grid[key.strip()] = [parse_value(v.strip()) for v in values.split(",")]
+    if not grid:
+        raise UsageError("no grid axes: pass --grid key=v1,v2 or a config file with a 'grid' mapping")
+    setup_compilation_cache()
+    import jax
+    from walkerjax.sweep import expand_grid, sweep
+    devices = None
+    if args.devices is not None:
+        if not 1 <= args.devices <= jax.local_device_count():
+            raise UsageError(f"--devices must be in 1..{jax.local_device_count()}")
+        devices = jax.local_devices()[: args.devices]
+    try:
+        n_jobs = len(expand_grid(cfg, grid))
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    log(f"sweep of {n_jobs} jobs on {cfg.env}; out {cfg.out_dir}")
+    res = sweep(cfg.replace(out_dir=None), grid, devices=devices, chunk_size=args.chunk_size,
+                out_dir=cfg.out_dir)
+    best = max(res.rows, key=lambda r: r["final_return"])
+    print_table(f"sweep: {n_jobs} jobs in {res.programs} compiled program(s)", [
+        ("compile [s]", f"{res.compile_seconds:.1f}"), ("wall [s]", f"{res.wall_seconds:.1f}"),
+        ("env steps/s (all jobs)", f"{res.steps_per_second:,.0f}"),
+        ("best job", ", ".join(f"{k}={best[k]}" for k in grid)),
+        ("best final return", f"{best['final_return']:.3f}")])
+    log(f"wrote {cfg.out_dir}/sweep.csv, sweep.json, sweep.png")
+    return 0
+
+
+def _add_eval(sub) -> None:
+    p = sub.add_parser("eval", help="evaluate a trained run (reads RUN_DIR/config.json and params)")
+    p.add_argument("run_dir", help="output directory of 'walkerjax train'")
+    p.add_argument("--episodes", type=int, default=20)
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--video", choices=("auto", "gif", "mp4", "none"), default="auto")
+    p.set_defaults(func=cmd_eval)
+
+
+def cmd_eval(args) -> int:
+    setup_compilation_cache()
+    from walkerjax.train import load_run
+    try:
+        program, params = load_run(args.run_dir)
+    except (FileNotFoundError, ValueError) as e:
+        raise UsageError(str(e).splitlines()[0]) from None
+    _evaluate_run(program, params, Path(args.run_dir), args.episodes, args.video, args.seed)
+    return 0
 
 
 # --- envs ------------------------------------------------------------------------------------
@@ -233,7 +383,7 @@ def cmd_envs(args) -> int:
 
 # --- entry point -----------------------------------------------------------------------------
 # One adder per subcommand: it builds the subparser and sets ``func``.
-COMMANDS: list[Callable[[Any], None]] = [_add_expert, _add_envs]
+COMMANDS: list[Callable[[Any], None]] = [_add_train, _add_sweep, _add_eval, _add_expert, _add_envs]
 
 
 def build_parser() -> argparse.ArgumentParser:

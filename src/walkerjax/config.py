@@ -283,8 +283,9 @@ def apply_overrides(config: TrainConfig, pairs: list[str]) -> TrainConfig:
     return from_dict(d, config)
 
 
-def load_config(path: str | Path, base: TrainConfig | None = None) -> TrainConfig:
-    """Reads a YAML or JSON file of config fields."""
+def load_config(path: str | Path, base: TrainConfig | None = None, with_grid: bool = False):
+    """Reads a YAML or JSON file of config fields; a top-level ``grid`` mapping (for sweeps) is
+    returned alongside when ``with_grid``, else rejected."""
     path = Path(path)
     text = path.read_text()
     if path.suffix in (".yaml", ".yml"):
@@ -294,4 +295,9 @@ def load_config(path: str | Path, base: TrainConfig | None = None) -> TrainConfi
         data = json.loads(text)
     if not isinstance(data, Mapping):
         raise ValueError(f"{path}: expected a mapping of config fields at the top level")
-    return from_dict(data, base)
+    data = dict(data)
+    grid = data.pop("grid", None) or {}
+    if grid and not with_grid:
+        raise ValueError(f"{path}: has a 'grid' mapping; use walkerjax.sweep / 'walkerjax sweep'")
+    config = from_dict(data, base)
+    return (config, dict(grid)) if with_grid else config

@@ -136,3 +136,18 @@ def _finish(program, state: TrainState, metrics, bc_metrics, compile_s, sps, t_s
             summary["bc_final_test_loss"] = float(np.asarray(bc_metrics["bc_test_loss"])[-1])
         (out / "result.json").write_text(json.dumps(summary, indent=2))
     return result
+
+
+def load_run(run_dir: str | Path) -> tuple[Program, dict]:
+    """The program and final parameters of a finished ``train`` run directory."""
+    from walkerjax.config import from_dict
+    run_dir = Path(run_dir)
+    cfg_path = run_dir / "config.json"
+    if not cfg_path.exists() or not (run_dir / "params").exists():
+        raise FileNotFoundError(f"{run_dir} holds no finished run (config.json and params/)")
+    data = json.loads(cfg_path.read_text())
+    program = Program(from_dict(data))
+    c = program.config
+    state, _ = jax.eval_shape(program.init, jax.random.PRNGKey(0), c.hparams())
+    like = {"policy": state.policy, "value": state.value, "obs_stats": state.obs_stats}
+    return program, ckpt.load_params(run_dir, like)

@@ -20,6 +20,11 @@ def available() -> list[str]:
     return sorted(_REGISTRY)
 
 
+def has_expert(name: str) -> bool:
+    """Whether env ``name`` provides ``expert_action`` (known from its class, nothing is built)."""
+    return callable(getattr(_REGISTRY[name][0], "expert_action", None))
+
+
 def make_env(name: str, *, episode_seconds: float | None = None, auto_reset: bool = True,
              **overrides) -> Env:
     """Builds env ``name`` with its keyword ``overrides``, an episode limit and auto-reset.
@@ -52,4 +57,4 @@ def _register_builtin() -> None:
 _register_builtin()
 
 __all__ = ["BACKENDS", "Env", "MjxEnv", "State", "Wrapper", "EpisodeWrapper", "AutoResetWrapper",
-           "VmapWrapper", "make_env", "register", "available"]
+           "VmapWrapper", "make_env", "register", "available", "has_expert"]

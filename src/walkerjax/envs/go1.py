@@ -25,10 +25,10 @@ Action (12) in [-1, 1] (clipped), actuator order (FR, FL, RR, RL) x (abduction, 
   zero action stands and the full range is reachable without clipping.
 ``t`` is the time of the control step, ``info["ctrl_step"] * dt`` (also in ``info["time"]``), reset
 to 0 with the episode. The prior is :func:`walkerjax.experts.trot.trot_prior` at ``prior_frequency``;
-``prior_thigh_phase`` (default 0, the seed's prior) is passed on as its ``thigh_phase``. Open loop
-(zero residual), the default prior does not fall but drifts backwards at about -0.20 m/s with the
-front feet dragging; ``prior_thigh_phase=pi/2`` is a clean trot forwards at about +0.16-0.17 m/s
-(see the trot module's docstring).
+``prior_thigh_phase`` is passed on as its ``thigh_phase``; the default pi/2 is a clean trot forwards
+at about +0.16-0.17 m/s open loop (zero residual). ``prior_thigh_phase=0`` is the seed project's
+literal prior, which does not fall but drifts backwards at about -0.20 m/s with the front feet
+dragging (see the trot module's docstring), so it is a poor base for a residual policy.
 
 Reward: ``2 exp(-(vx - target_speed)^2 / 0.3^2) + 0.5`` with ``vx`` the base's mean forward (world
 x) velocity over the control step. Termination: base height ``qpos[2] < min_base_height``.
@@ -70,7 +70,7 @@ class Go1(MjxEnv):
     def __init__(self, ctrl_hz: int = 20, use_prior: bool = True, residual_scale: float = 0.2,
                  prior_frequency: float = 1.0, target_speed: float = 0.4, phase_obs: bool = False,
                  reset_noise: float = 0.05, min_base_height: float = 0.10, backend: str = "jax",
-                 prior_thigh_phase: float = 0.0):
+                 prior_thigh_phase: float = math.pi / 2):
         if (isinstance(ctrl_hz, bool) or not float(ctrl_hz).is_integer()
                 or not 1 <= ctrl_hz <= PHYSICS_HZ or PHYSICS_HZ % int(ctrl_hz)):
             raise ValueError(f"ctrl_hz={ctrl_hz!r} must be an integer that divides the {PHYSICS_HZ} Hz "

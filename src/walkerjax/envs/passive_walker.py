@@ -36,6 +36,7 @@ XML_PATH = Path(__file__).parent / "assets" / "passive_walker.xml"
 PHYSICS_HZ = 1000
 HIP = 4              # qpos index of the hip hinge (qpos: x, z, pitch, left knee, hip, right knee)
 INITIAL_HIP = -0.5   # reset mid-stride, right leg behind, so the first step starts at once
+TORSO_HEIGHT0 = 1.3  # torso body height in the model; its z = TORSO_HEIGHT0 + qpos[1] (current, unlike xpos)
 
 
 def load_model(ramp_angle: float = 0.2, iterations: int = 4, ls_iterations: int = 8) -> mujoco.MjModel:
@@ -93,7 +94,7 @@ class PassiveWalker(MjxEnv):
         modes = self._track(data, fsm.initial_modes())
         zero = jnp.zeros(())
         return State(pipeline_state=data, obs=self._obs(data), reward=zero, done=zero,
-                     metrics={"x_position": data.xpos[self._torso, 0], "forward_velocity": zero},
+                     metrics={"x_position": data.qpos[0], "forward_velocity": zero},
                      info={"fsm": modes})
 
     def step(self, state: State, action: jax.Array) -> State:
@@ -103,11 +104,11 @@ class PassiveWalker(MjxEnv):
         data0 = state.pipeline_state
         data, modes = self.physics_step(data0, self.action_to_ctrl(action), self._track,
                                         state.info["fsm"])
-        dx = data.xpos[self._torso, 0] - data0.xpos[self._torso, 0]
+        dx = data.qpos[0] - data0.qpos[0]
         reward = self.reward_scale * dx + self.alive_bonus
-        z, pitch = data.xpos[self._torso, 2], data.qpos[2]
+        z, pitch = TORSO_HEIGHT0 + data.qpos[1], data.qpos[2]
         done = ((z < self.min_torso_height) | (jnp.abs(pitch) > self.max_pitch)).astype(jnp.float32)
-        metrics = {"x_position": data.xpos[self._torso, 0], "forward_velocity": dx / self.dt}
+        metrics = {"x_position": data.qpos[0], "forward_velocity": dx / self.dt}
         return state.replace(pipeline_state=data, obs=self._obs(data), reward=reward, done=done,
                              metrics=metrics, info=dict(state.info, fsm=modes))
 
@@ -131,5 +132,5 @@ class PassiveWalker(MjxEnv):
 
     def _obs(self, data) -> jax.Array:
         q, v = data.qpos, data.qvel   # q: x, z, pitch, left knee, hip, right knee
-        return jnp.stack([data.xpos[self._torso, 2], q[2], v[0], v[1], v[2],
+        return jnp.stack([TORSO_HEIGHT0 + q[1], q[2], v[0], v[1], v[2],
                           q[4], q[3], q[5], v[4], v[3], v[5]])

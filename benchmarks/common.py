@@ -1,0 +1,63 @@
+"""Shared benchmark helpers: timing with compile separated, result files naming the hardware."""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import jax
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
+
+from walkerjax.reporting import run_info  # noqa: E402
+
+
+def compile_and_time(fn, *args, repeats: int = 5):
+    """(compiled, compile_seconds, median_run_seconds, all_run_seconds); the first run is a warm-up."""
+    t = time.perf_counter()
+    compiled = jax.jit(fn).lower(*args).compile()
+    compile_s = time.perf_counter() - t
+    jax.block_until_ready(compiled(*args))
+    runs = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        jax.block_until_ready(compiled(*args))
+        runs.append(time.perf_counter() - t)
+    return compiled, compile_s, statistics.median(runs), runs
+
+
+def out_dir() -> Path:
+    d = Path(os.environ.get("OUT", "benchmarks/results"))
+    d.mkdir(parents=True, exist_ok=True)
+    return d
+
+
+def device_tag() -> str:
+    info = run_info()
+    return info["device"].replace(" ", "_").replace("/", "_")
+
+
+def write(name: str, payload: dict) -> Path:
+    payload = dict(payload, run_info=run_info())
+    path = out_dir() / f"{name}.json"
+    path.write_text(json.dumps(payload, indent=2, default=float))
+    print(f"wrote {path}", flush=True)
+    return path
+
+
+def table(title: str, header: list[str], rows: list[list]) -> None:
+    widths = [max(len(str(h)), *(len(_fmt(r[i])) for r in rows)) for i, h in enumerate(header)]
+    print(f"\n{title}")
+    print("  ".join(str(h).rjust(w) for h, w in zip(header, widths)))
+    for r in rows:
+        print("  ".join(_fmt(v).rjust(w) for v, w in zip(r, widths)), flush=True)
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return f"{v:,.0f}" if abs(v) >= 100 else f"{v:.3g}"
+    return str(v)

@@ -1,0 +1,15 @@
+# The README's main job: BC-seeded PPO on the passive walker, small enough for 2 CPU cores.
+env: passive_walker
+algo: ppo
+bc_init: true          # behaviour cloning on FSM expert data first
+bc_steps: 50000
+bc_epochs: 10
+beta0: 1.0             # imitation weight beta(t) = beta0 * max(0, 1 - t / beta_decay), t in [0, 1]
+beta_decay: 0.5
+total_steps: 300000
+num_envs: 64
+rollout_length: 32
+epochs: 4
+minibatches: 8
+learning_rate: 3.0e-4
+segments: 10
