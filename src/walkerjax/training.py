@@ -133,9 +133,12 @@ class Program:
 
     # --- behaviour cloning -----------------------------------------------------------------------
     def collect_expert(self, key, num_steps: int):
-        """(obs, expert_action) pairs from the FSM expert driving ``num_envs`` auto-reset envs."""
+        """(obs, expert_action) pairs from the FSM expert driving auto-reset envs.
+
+        Envs run whole episodes (as many envs as ``num_steps`` fills, at most ``num_envs``), so the
+        data covers the steady gait and not only the first moments after reset."""
         c = self.config
-        n_envs = min(c.num_envs, num_steps)
+        n_envs = max(1, min(c.num_envs, num_steps // self.env.episode_length))
         length = -(-num_steps // n_envs)
         k_reset, _ = jax.random.split(key)
         state = jax.vmap(self.env.reset)(jax.random.split(k_reset, n_envs))

@@ -1,0 +1,102 @@
+"""Passive walker evidence: behaviour cloning with four losses, then BC-seeded PPO vs scratch PPO.
+
+1. BC on ~1e5 FSM expert steps with MSE, Huber, L1 and combined losses: training / held-out loss
+   curves, held-out R^2 per action dimension, and each BC policy's own walking (deterministic,
+   10 s episodes).
+2. PPO from the BC weights with the decaying imitation term vs PPO from scratch, same budget and
+   seeds: distance per episode vs env steps, env steps to reach a distance threshold, and the final
+   policies' walking compared with the FSM expert.
+
+    python examples/passive_walker_bc_ppo.py --total-steps 20000000 --num-envs 2048
+Writes bc_ppo.json and bc_ppo_curves.npz under $OUT (default examples/results/); plot them with
+examples/plot_results.py.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+import walkerjax as wj
+from walkerjax.evaluation import evaluate
+from walkerjax.reporting import run_info
+
+
+def walk(result, episodes):
+    s, _ = evaluate("passive_walker", result.policy_fn(), episodes=episodes, seed=123)
+    return {k: s[k] for k in ("mean_distance", "std_distance", "mean_speed", "fall_rate")}
+
+
+def steps_to(curve_steps, curve_dist, threshold):
+    hit = np.nonzero(np.nan_to_num(curve_dist, nan=-1e9) >= threshold)[0]
+    return int(curve_steps[hit[0]]) if hit.size else None
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--total-steps", type=int, default=20_000_000)
+    p.add_argument("--num-envs", type=int, default=2048)
+    p.add_argument("--rollout-length", type=int, default=32)
+    p.add_argument("--bc-steps", type=int, default=100_000)
+    p.add_argument("--bc-epochs", type=int, default=30)
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--eval-episodes", type=int, default=20)
+    p.add_argument("--threshold", type=float, default=12.0, help="distance [m] for steps-to-threshold")
+    p.add_argument("--skip-bc-losses", action="store_true")
+    args = p.parse_args()
+    out = Path(os.environ.get("OUT", "examples/results"))
+    out.mkdir(parents=True, exist_ok=True)
+    report = {"args": vars(args), "run_info": run_info()}
+    curves = {}
+    expert, _ = evaluate("passive_walker", "expert", episodes=args.eval_episodes, seed=123)
+    report["expert"] = {k: expert[k] for k in ("mean_distance", "std_distance", "mean_speed", "fall_rate")}
+    print("expert", report["expert"], flush=True)
+
+    base_bc = wj.TrainConfig(env="passive_walker", algo="bc", num_envs=min(args.num_envs, 1024),
+                             bc_steps=args.bc_steps, bc_epochs=args.bc_epochs, total_steps=args.num_envs * args.rollout_length)
+    if not args.skip_bc_losses:
+        report["bc"] = {}
+        for loss in ("mse", "huber", "l1", "combined"):
+            t = time.perf_counter()
+            r = wj.train(base_bc.replace(bc_loss=loss), progress=False)
+            m = {k: np.asarray(v) for k, v in r.bc_metrics.items()}
+            report["bc"][loss] = {"test_r2": m["bc_test_r2"].tolist(),
+                                  "final_train_loss": float(m["bc_train_loss"][-1]),
+                                  "final_test_loss": float(m["bc_test_loss"][-1]),
+                                  "seconds": time.perf_counter() - t, "walk": walk(r, args.eval_episodes)}
+            curves[f"bc_{loss}_train_loss"] = m["bc_train_loss"]
+            curves[f"bc_{loss}_test_loss"] = m["bc_test_loss"]
+            print("bc", loss, report["bc"][loss], flush=True)
+
+    base = wj.TrainConfig(env="passive_walker", algo="ppo", num_envs=args.num_envs,
+                          rollout_length=args.rollout_length, total_steps=args.total_steps,
+                          bc_steps=args.bc_steps, bc_epochs=args.bc_epochs, segments=10,
+                          learning_rate=3e-4, ent_coef=1e-3)
+    variants = {"scratch": base, "bc_seeded": base.replace(bc_init=True, beta0=1.0, beta_decay=0.5)}
+    report["ppo"] = {}
+    for name, cfg in variants.items():
+        runs = []
+        for seed in args.seeds:
+            r = wj.train(cfg.replace(seed=seed), progress=True)
+            steps, dist = r.metrics["env_steps"], r.metrics["episode_distance"]
+            curves[f"{name}_seed{seed}_env_steps"] = steps
+            curves[f"{name}_seed{seed}_distance"] = dist
+            curves[f"{name}_seed{seed}_return"] = r.metrics["episode_return"]
+            runs.append({"seed": seed, "final_distance": float(dist[-1]),
+                         "steps_to_threshold": steps_to(steps, dist, args.threshold),
+                         "compile_s": r.compile_seconds, "steps_per_s": r.steps_per_second,
+                         "walk": walk(r, args.eval_episodes)})
+            print(name, runs[-1], flush=True)
+        report["ppo"][name] = runs
+    (out / "bc_ppo.json").write_text(json.dumps(report, indent=2, default=float))
+    np.savez(out / "bc_ppo_curves.npz", **curves)
+    print(f"wrote {out / 'bc_ppo.json'} and bc_ppo_curves.npz", flush=True)
+
+
+if __name__ == "__main__":
+    main()
