@@ -72,6 +72,8 @@ def main():
                 best = (abs(ev["mean_speed"] - 0.4), name, seed, traj)
         report["variants"][name] = {"runs": runs, "compile_s": res.compile_seconds,
                                     "wall_s": res.wall_seconds, "steps_per_s": res.steps_per_second}
+        (out / "go1.json").write_text(json.dumps(report, indent=2, default=float))   # after each variant
+        np.savez(out / "go1_curves.npz", **curves)
     if best is not None:
         _, name, seed, traj = best
         report["best_prior_policy"] = {"variant": name, "seed": seed}

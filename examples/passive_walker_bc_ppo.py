@@ -4,7 +4,7 @@
    curves, held-out R^2 per action dimension, and each BC policy's own walking (deterministic,
    10 s episodes).
 2. PPO from the BC weights with the decaying imitation term vs PPO from scratch, same budget and
-   seeds: distance per episode vs env steps, env steps to reach a distance threshold, and the final
+   seeds (vmapped in one compiled call per variant): distance per episode vs env steps, env steps to reach a distance threshold, and the final
    policies' walking compared with the FSM expert.
 
     python examples/passive_walker_bc_ppo.py --total-steps 20000000 --num-envs 2048
@@ -25,10 +25,11 @@ import numpy as np
 import walkerjax as wj
 from walkerjax.evaluation import evaluate
 from walkerjax.reporting import run_info
+from walkerjax.training import Program
 
 
-def walk(result, episodes):
-    s, _ = evaluate("passive_walker", result.policy_fn(), episodes=episodes, seed=123)
+def walk(policy, episodes):
+    s, _ = evaluate("passive_walker", policy, episodes=episodes, seed=123)
     return {k: s[k] for k in ("mean_distance", "std_distance", "mean_speed", "fall_rate")}
 
 
@@ -68,7 +69,8 @@ def main():
             report["bc"][loss] = {"test_r2": m["bc_test_r2"].tolist(),
                                   "final_train_loss": float(m["bc_train_loss"][-1]),
                                   "final_test_loss": float(m["bc_test_loss"][-1]),
-                                  "seconds": time.perf_counter() - t, "walk": walk(r, args.eval_episodes)}
+                                  "seconds": time.perf_counter() - t,
+                                  "walk": walk(r.policy_fn(), args.eval_episodes)}
             curves[f"bc_{loss}_train_loss"] = m["bc_train_loss"]
             curves[f"bc_{loss}_test_loss"] = m["bc_test_loss"]
             print("bc", loss, report["bc"][loss], flush=True)
@@ -80,19 +82,24 @@ def main():
     variants = {"scratch": base, "bc_seeded": base.replace(bc_init=True, beta0=1.0, beta_decay=0.5)}
     report["ppo"] = {}
     for name, cfg in variants.items():
+        res = wj.sweep(cfg, {"seed": args.seeds}, keep_params=True)   # seeds vmapped: one call
+        program = Program(cfg)
         runs = []
-        for seed in args.seeds:
-            r = wj.train(cfg.replace(seed=seed), progress=True)
-            steps, dist = r.metrics["env_steps"], r.metrics["episode_distance"]
+        for row, m, params in zip(res.rows, res.metrics, res.params):
+            seed = row["seed"]
+            steps, dist = m["env_steps"], m["episode_distance"]
             curves[f"{name}_seed{seed}_env_steps"] = steps
             curves[f"{name}_seed{seed}_distance"] = dist
-            curves[f"{name}_seed{seed}_return"] = r.metrics["episode_return"]
+            curves[f"{name}_seed{seed}_return"] = m["episode_return"]
+            policy = lambda s, p=params: program.act(p["policy"], p["obs_stats"], s.obs)  # noqa: E731
             runs.append({"seed": seed, "final_distance": float(dist[-1]),
                          "steps_to_threshold": steps_to(steps, dist, args.threshold),
-                         "compile_s": r.compile_seconds, "steps_per_s": r.steps_per_second,
-                         "walk": walk(r, args.eval_episodes)})
+                         "walk": walk(policy, args.eval_episodes)})
             print(name, runs[-1], flush=True)
-        report["ppo"][name] = runs
+        report["ppo"][name] = {"runs": runs, "compile_s": res.compile_seconds,
+                               "wall_s": res.wall_seconds, "steps_per_s": res.steps_per_second}
+        (out / "bc_ppo.json").write_text(json.dumps(report, indent=2, default=float))  # after each variant
+        np.savez(out / "bc_ppo_curves.npz", **curves)
     (out / "bc_ppo.json").write_text(json.dumps(report, indent=2, default=float))
     np.savez(out / "bc_ppo_curves.npz", **curves)
     print(f"wrote {out / 'bc_ppo.json'} and bc_ppo_curves.npz", flush=True)

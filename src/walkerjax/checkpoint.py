@@ -10,6 +10,23 @@ import numpy as np
 import orbax.checkpoint as ocp
 
 
+def _empty(x) -> bool:
+    return hasattr(x, "shape") and 0 in tuple(x.shape)
+
+
+def _drop_empty(tree: Any) -> Any:
+    """Orbax refuses zero-size arrays (e.g. MJX ``Data.act`` of a model without actuator
+    activations): they are saved as ``None`` and rebuilt from the target by :func:`_fill_empty`."""
+    return jax.tree.map(lambda x: None if _empty(x) else x, jax.device_get(tree))
+
+
+def _fill_empty(restored: Any, like: Any) -> Any:
+    flat_like, treedef = jax.tree.flatten(like)
+    it = iter(jax.tree.leaves(restored))
+    leaves = [np.zeros(x.shape, x.dtype) if _empty(x) else next(it) for x in flat_like]
+    return jax.tree.unflatten(treedef, leaves)
+
+
 def _dir(out: Path) -> Path:
     return (Path(out) / "checkpoints").resolve()
 
@@ -20,7 +37,7 @@ def save(out: Path, segment: int, state: Any) -> None:
     d.mkdir(parents=True, exist_ok=True)
     path = d / f"segment_{segment:05d}"
     with ocp.StandardCheckpointer() as c:
-        c.save(path, jax.device_get(state), force=True)
+        c.save(path, _drop_empty(state), force=True)
     for old in d.glob("segment_*"):
         if old != path and old.is_dir():
             import shutil
@@ -36,17 +53,18 @@ def restore(out: Path, like: Any) -> tuple[Any, int]:
     """Restores the latest train state into the structure of ``like``; returns (state, segment)."""
     path = latest(out)
     with ocp.StandardCheckpointer() as c:
-        state = c.restore(path, jax.device_get(like))
+        state = _fill_empty(c.restore(path, _drop_empty(like)), like)
     return state, int(path.name.split("_")[1])
 
 
 def save_params(out: Path, params: Any) -> Path:
     path = (Path(out) / "params").resolve()
     with ocp.StandardCheckpointer() as c:
-        c.save(path, jax.device_get(params), force=True)
+        c.save(path, _drop_empty(params), force=True)
     return path
 
 
 def load_params(out: Path, like: Any) -> Any:
     with ocp.StandardCheckpointer() as c:
-        return c.restore((Path(out) / "params").resolve(), like)
+        restored = c.restore((Path(out) / "params").resolve(), _drop_empty(like))
+    return _fill_empty(restored, like)

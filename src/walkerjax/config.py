@@ -188,6 +188,10 @@ class TrainConfig:
             v = getattr(self, f)
             if v is not None and (not v or any(int(h) < 1 for h in v)):
                 bad(f, "must be a non-empty tuple of positive layer widths, or None")
+        for f in (*NUMERIC_FIELDS, "init_std"):
+            v = getattr(self, f)
+            if v is None or isinstance(v, (str, bytes)):
+                bad(f, "must be a number")
         positive = ("learning_rate", "clip_eps", "max_grad_norm", "reward_scale", "max_kl",
                     "bc_learning_rate", "init_std", "beta_decay")
         for f in positive:
@@ -240,6 +244,11 @@ def _coerce(name: str, value: Any) -> Any:
         return bool(value)
     if isinstance(default, float) and isinstance(value, (int, float)) and not isinstance(value, bool):
         return float(value)
+    if isinstance(default, float) and isinstance(value, str):   # YAML 1.1 reads 1e-3 as a string
+        try:
+            return float(value)
+        except ValueError:
+            return value    # validate() names the field
     if isinstance(default, int) and isinstance(value, float) and value.is_integer():
         return int(value)
     return value

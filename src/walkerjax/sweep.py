@@ -2,9 +2,15 @@
 
 Grid axes over numeric hyperparameters (``walkerjax.config.NUMERIC_FIELDS``) and ``seed`` are
 vmapped inside one compiled program; axes over static fields (architecture, num_envs, ...) give one
-compiled program per distinct static configuration. The job axis can be sharded over several
-devices (``devices``): jobs are padded to a multiple of the device count and the padding is
-dropped from the results.
+compiled program per distinct static configuration.
+
+With several devices (``devices``, default: all local devices) the vmapped job axis is split over
+a one-axis :class:`jax.sharding.Mesh` (axis ``"jobs"``) with :func:`jax.shard_map`: every device
+vmaps its own slice of the jobs through the same training program, with no cross-device
+communication (jobs are independent; the compiled program has no collectives). Jobs are padded
+to a multiple of the device count (copies of the last job), and the padding is dropped before
+rows and metrics are built. One device runs the plain ``jit(vmap(...))`` program, unsharded.
+Several hosts: see :func:`sweep`.
 """
 
 from __future__ import annotations
@@ -18,7 +24,6 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
@@ -28,6 +33,7 @@ from walkerjax.training import Program
 
 FINAL_KEYS = {"final_return": "episode_return", "final_distance": "episode_distance",
               "final_length": "episode_length"}
+AXIS = "jobs"                       # the mesh axis the job axis is sharded over
 
 
 @dataclasses.dataclass
@@ -41,6 +47,7 @@ class SweepResult:
     wall_seconds: float
     steps_per_second: float         # env steps per second over all jobs, compile excluded
     programs: int                   # distinct compiled training programs
+    params: list[dict] | None = None  # per job final params (``keep_params=True``)
 
 
 def expand_grid(config: TrainConfig, grid: Mapping[str, Sequence[Any]]) -> list[tuple[dict, TrainConfig]]:
@@ -56,46 +63,129 @@ def expand_grid(config: TrainConfig, grid: Mapping[str, Sequence[Any]]) -> list[
     return jobs
 
 
+def slice_jobs(n_jobs: int, job_slice: tuple[int, int] | None) -> range:
+    """Indices of the jobs that slice ``(i, n)`` runs: the i-th of n contiguous, near-equal blocks."""
+    if job_slice is None:
+        return range(n_jobs)
+    i, n = job_slice
+    if not (isinstance(i, int) and isinstance(n, int) and n >= 1 and 0 <= i < n):
+        raise ValueError(f"job_slice must be (i, n) with 0 <= i < n, got {job_slice!r}")
+    return range(i * n_jobs // n, (i + 1) * n_jobs // n)
+
+
 def _mesh(devices) -> Mesh:
     devices = list(jax.local_devices() if devices is None else devices)
-    return Mesh(np.array(devices), ("jobs",))
+    if not devices:
+        raise ValueError("devices must name at least one device")
+    if len(set(devices)) != len(devices):
+        raise ValueError(f"devices has duplicates: {devices}")
+    return Mesh(np.array(devices), (AXIS,))
 
 
 def _stack_jobs(configs: list[TrainConfig], pad_to: int):
+    """Host (numpy) PRNG keys and HParams for ``configs``, padded with copies of the last one."""
     padded = configs + [configs[-1]] * (pad_to - len(configs))
-    keys = jnp.stack([jax.random.PRNGKey(c.seed) for c in padded])
-    hps = HParams(*(jnp.asarray([getattr(c, f) for c in padded], jnp.float32) for f in NUMERIC_FIELDS))
+    keys = np.stack([np.asarray(jax.random.PRNGKey(c.seed)) for c in padded])
+    hps = HParams(*(np.asarray([getattr(c, f) for c in padded], np.float32) for f in NUMERIC_FIELDS))
     return keys, hps
 
 
+def _place(tree, mesh: Mesh):
+    """Host arrays -> device arrays: one device, plain placement; several, split along the job axis."""
+    if mesh.devices.size == 1:      # exactly the unsharded path: no mesh, no sharding annotations
+        device = mesh.devices.flat[0]
+        default = jax.config.jax_default_device or jax.local_devices()[0]
+        return jax.device_put(tree) if device == default else jax.device_put(tree, device)
+    sharding = NamedSharding(mesh, PartitionSpec(AXIS))
+    if mesh.is_multi_process:        # each process builds only its addressable shards
+        return jax.tree.map(lambda x: jax.make_array_from_callback(x.shape, sharding, lambda i: x[i]),
+                            tree)
+    return jax.device_put(tree, sharding)
+
+
+def _to_host(tree):
+    """Device arrays -> numpy, gathered from every device (and, on several hosts, every process)."""
+    leaves = jax.tree.leaves(tree)
+    if all(getattr(x, "is_fully_addressable", True) for x in leaves):
+        return jax.device_get(tree)
+    from jax.experimental import multihost_utils
+    return multihost_utils.process_allgather(tree, tiled=True)   # global arrays need tiled
+
+
+def _programs(program: Program, mesh: Mesh):
+    """(init, run_segment) over a job axis: ``jit(vmap(f))`` on one device; on several, ``shard_map``
+    over the mesh with each device vmapping its block of jobs (in and out sharded along ``AXIS``)."""
+    fns = jax.vmap(program.init), jax.vmap(program.run_segment)
+    if mesh.devices.size > 1:
+        spec = PartitionSpec(AXIS)
+        # check_vma=False: the per-device program is the unchanged single-device training program
+        # and has no collectives, so there is nothing for the varying-axes type check to verify
+        # (and MJX / Warp custom calls need not carry its rules).
+        fns = tuple(jax.shard_map(f, mesh=mesh, in_specs=(spec, spec), out_specs=spec,
+                                  check_vma=False) for f in fns)
+    return tuple(jax.jit(f) for f in fns)
+
+
 def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=None,
-          chunk_size: int | None = None, progress: bool = True, out_dir: str | None = None) -> SweepResult:
-    """Runs every grid point; see the module docstring. ``chunk_size`` caps jobs per compiled call
-    (to fit device memory); ``devices`` defaults to all local devices."""
+          chunk_size: int | None = None, progress: bool = True, out_dir: str | None = None,
+          job_slice: tuple[int, int] | None = None, keep_params: bool = False) -> SweepResult:
+    """Runs every grid point (see the module docstring) and returns one row per job, in grid order.
+
+    ``chunk_size`` caps the jobs per compiled call (to fit device memory); each chunk is padded
+    to a multiple of the device count, so a ``chunk_size`` that is a multiple of it wastes no
+    work. ``job_slice=(i, n)`` runs only the i-th of n contiguous blocks of the grid's jobs
+    (see :func:`slice_jobs`); the result then holds only those jobs' rows. ``keep_params`` keeps
+    each job's final policy, value and normaliser (``SweepResult.params``, in row order) for
+    evaluation with ``Program(result.configs[j]).act``.
+
+    Several devices on one host: ``devices=None`` (the default) uses all of
+    ``jax.local_devices()``; pass ``jax.local_devices()[:k]`` for fewer. A list of one device
+    runs exactly the unsharded single-device program on that device.
+
+    Several hosts, one sweep: call ``jax.distributed.initialize()`` on every host, then run the
+    same ``sweep(config, grid, devices=jax.devices())`` on each. The mesh then spans all hosts'
+    devices; each process builds and computes only its addressable shards of the job axis, the
+    metrics are gathered to every process with
+    ``jax.experimental.multihost_utils.process_allgather`` after each segment, and every
+    process returns the full result (only process 0 prints progress and writes ``out_dir``).
+    Several hosts, independent sweeps (no coordination): run ``job_slice=(i, n)`` on host i
+    of n, each with its own ``out_dir``, and concatenate the rows.
+    """
     t_start = time.perf_counter()
-    jobs = expand_grid(config, grid)
+    all_jobs = expand_grid(config, grid)
+    jobs = [all_jobs[i] for i in slice_jobs(len(all_jobs), job_slice)]
+    if not jobs:
+        raise ValueError(f"job_slice={job_slice} of {len(all_jobs)} jobs selects no jobs")
+    if chunk_size is not None and chunk_size < 0:
+        raise ValueError(f"chunk_size must be a positive integer or None, got {chunk_size!r}")
     mesh = _mesh(devices)
     n_dev = mesh.devices.size
-    sharding = NamedSharding(mesh, PartitionSpec("jobs"))
+    lead = not mesh.is_multi_process or jax.process_index() == 0
+    progress = progress and lead
     groups: dict[tuple, list[int]] = {}
     for i, (_, cfg) in enumerate(jobs):
         groups.setdefault(cfg.static_key(), []).append(i)
 
     per_job_metrics: list[dict | None] = [None] * len(jobs)
+    per_job_params: list[dict | None] = [None] * len(jobs)
     compile_s, run_s, run_steps = 0.0, 0.0, 0
     for g, idx in enumerate(groups.values()):
         program = Program(jobs[idx[0]][1])
+        init_fn, seg_fn = _programs(program, mesh)
+        compiled: dict[int, tuple] = {}          # padded chunk size -> compiled (init, segment)
         size = chunk_size or len(idx)
         for start in range(0, len(idx), size):
             chunk = idx[start:start + size]
             padded = -(-len(chunk) // n_dev) * n_dev
-            keys, hps = _stack_jobs([jobs[i][1] for i in chunk], padded)
-            if n_dev > 1:   # one device: plain placement (a 1-device mesh adds nothing)
-                keys, hps = jax.device_put((keys, hps), sharding)
+            keys, hps = _place(_stack_jobs([jobs[i][1] for i in chunk], padded), mesh)
             t = time.perf_counter()
-            init = jax.jit(jax.vmap(program.init)).lower(keys, hps).compile()
-            state, _ = init(keys, hps)
-            seg = jax.jit(jax.vmap(program.run_segment)).lower(state, hps).compile()
+            if padded not in compiled:
+                init = init_fn.lower(keys, hps).compile()
+                state, _ = init(keys, hps)
+                compiled[padded] = init, seg_fn.lower(state, hps).compile()
+            else:
+                state, _ = compiled[padded][0](keys, hps)
+            seg = compiled[padded][1]
             compile_s += time.perf_counter() - t
             c0 = program.config
             printer = ProgressPrinter(c0.iterations * c0.batch_size, enabled=progress)
@@ -103,7 +193,7 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
             for s in range(c0.num_segments):
                 t = time.perf_counter()
                 state, m = seg(state, hps)
-                m = jax.device_get(m)
+                m = {k: v[:len(chunk)] for k, v in _to_host(m).items()}   # padding dropped here
                 dt = time.perf_counter() - t
                 run_s += dt
                 steps = program.iterations_per_segment * c0.batch_size * len(chunk)
@@ -117,8 +207,12 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
                                     "episode_distance": float(np.nanmean(m["episode_distance"][:, -1])),
                                     "steps_per_second": steps / dt})
             full = {k: np.concatenate([h[k] for h in history], axis=1) for k in history[0]}
+            final = _to_host({"policy": state.policy, "value": state.value,
+                              "obs_stats": state.obs_stats}) if keep_params else None
             for j, job in enumerate(chunk):
                 per_job_metrics[job] = {k: v[j] for k, v in full.items()}
+                if keep_params:
+                    per_job_params[job] = jax.tree.map(lambda x, j=j: x[j], final)
 
     rows = []
     for (point, _), m in zip(jobs, per_job_metrics):
@@ -128,8 +222,8 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
         rows.append(row)
     result = SweepResult(rows, per_job_metrics, [c for _, c in jobs], compile_s,
                          time.perf_counter() - t_start, run_steps / run_s if run_s else float("nan"),
-                         len(groups))
-    if out_dir:
+                         len(groups), per_job_params if keep_params else None)
+    if out_dir and lead:
         save(result, Path(out_dir), grid)
     return result
 

@@ -85,11 +85,12 @@ def train(config: TrainConfig, *, progress: bool | None = None,
 
     segment, t_seg = _compile(program.run_segment, state, hp)
     start_segment = 0
+    history: list[dict] = []
     if resume and out and ckpt.latest(out) is not None:
         state, start_segment = ckpt.restore(out, state)
+        history = _load_history(out, start_segment * program.iterations_per_segment)
     show = (c.num_segments > 1) if progress is None else progress
     printer = ProgressPrinter(c.iterations * c.batch_size, enabled=show)
-    history: list[dict] = []
     timed_steps, timed_seconds = 0, 0.0
     for seg in range(start_segment, c.num_segments):
         t0 = time.perf_counter()
@@ -109,11 +110,37 @@ def train(config: TrainConfig, *, progress: bool | None = None,
         if callback is not None:
             callback(info)
         if out and c.checkpoint:
+            _save_history(out, history)     # before the state: a resume takes its prefix
             ckpt.save(out, seg + 1, state)
     sps = timed_steps / timed_seconds if timed_seconds > 0 else float("nan")
     metrics = {k: np.concatenate([h[k] for h in history]) for k in history[0]} if history else {}
     return _finish(program, state, metrics, jax.device_get(bc_metrics), t_init + t_seg, sps,
                    t_start, out)
+
+
+def _history_path(out: Path) -> Path:
+    return Path(out) / "checkpoints" / "metrics.npz"
+
+
+def _save_history(out: Path, history: list[dict]) -> None:
+    """Per-iteration metrics so far, next to the checkpoints, so a resumed run reports them all."""
+    path = _history_path(out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name("metrics.tmp.npz")
+    np.savez(tmp, **{k: np.concatenate([h[k] for h in history]) for k in history[0]})
+    tmp.replace(path)
+
+
+def _load_history(out: Path, iterations: int) -> list[dict]:
+    """The first ``iterations`` rows of the saved metrics ([] when missing or too short)."""
+    path = _history_path(out)
+    if not path.exists():
+        return []
+    with np.load(path) as f:
+        full = {k: f[k] for k in f.files}
+    if not full or any(len(v) < iterations for v in full.values()):
+        return []
+    return [{k: v[:iterations] for k, v in full.items()}]
 
 
 def _finish(program, state: TrainState, metrics, bc_metrics, compile_s, sps, t_start, out):

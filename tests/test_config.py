@@ -1,0 +1,300 @@
+"""TrainConfig: validation, YAML/JSON/CLI-style loading, static keys, hyperparameter pytrees,
+schedules and iteration rounding. Nothing here compiles a training program."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from walkerjax.config import (NUMERIC_FIELDS, HParams, TrainConfig, apply_overrides, from_dict,
+                              load_config)
+from walkerjax.sweep import expand_grid
+from walkerjax.training import Program, imitation_weight, schedule
+
+
+# --- validation ----------------------------------------------------------------------------------
+def test_public_example_validates():
+    cfg = TrainConfig(env="passive_walker", algo="ppo", total_steps=20_000, num_envs=16)
+    assert cfg.validate() is cfg
+    assert cfg.batch_size == 16 * 32
+
+
+def test_defaults_validate():
+    TrainConfig().validate()
+    TrainConfig(algo="trpo").validate()
+    TrainConfig(algo="bc", total_steps=1).validate()     # BC needs no PPO iteration
+
+
+@pytest.mark.parametrize("changes, field, value_text, allowed", [
+    # minibatches must divide num_envs * rollout_length = 16 * 32 = 512
+    (dict(num_envs=16, minibatches=7), "minibatches", "7", "512"),
+    (dict(learning_rate=-1e-3), "learning_rate", "-0.001", "> 0"),
+    (dict(learning_rate=0.0), "learning_rate", "0.0", "> 0"),
+    (dict(gamma=1.5), "gamma", "1.5", "[0, 1]"),
+    (dict(gae_lambda=-0.1), "gae_lambda", "-0.1", "[0, 1]"),
+    (dict(algo="sac"), "algo", "'sac'", "'ppo'"),
+    (dict(arch="huge"), "arch", "'huge'", "'tiny'"),
+    (dict(lr_schedule="step"), "lr_schedule", "'step'", "'cosine'"),
+    (dict(ent_schedule="exp"), "ent_schedule", "'exp'", "'linear'"),
+    (dict(beta_schedule="cosine"), "beta_schedule", "'cosine'", "'exponential'"),
+    (dict(bc_loss="l3"), "bc_loss", "'l3'", "'huber'"),
+    (dict(env="cartpole"), "env", "'cartpole'", "passive_walker"),
+    (dict(backend="torch"), "backend", "'torch'", "'warp'"),
+    (dict(num_envs=0), "num_envs", "0", "positive integer"),
+    (dict(epochs=2.5), "epochs", "2.5", "positive integer"),
+    (dict(total_steps=100, num_envs=16), "total_steps", "100", "512"),
+    (dict(policy_hidden=(64, 0)), "policy_hidden", "(64, 0)", "positive layer widths"),
+    (dict(value_hidden=()), "value_hidden", "()", "non-empty"),
+    (dict(ent_coef=-0.1), "ent_coef", "-0.1", ">= 0"),
+    (dict(backtrack_coef=1.0), "backtrack_coef", "1.0", "(0, 1)"),
+    (dict(bc_holdout=0.0), "bc_holdout", "0.0", "(0, 1)"),
+    (dict(episode_seconds=-1.0), "episode_seconds", "-1.0", "> 0"),
+    (dict(max_kl=0.0), "max_kl", "0.0", "> 0"),
+    (dict(learning_rate="fast"), "learning_rate", "'fast'", "number"),
+])
+def test_invalid_values_name_field_value_and_allowed(changes, field, value_text, allowed):
+    cfg = TrainConfig(**changes)
+    with pytest.raises(ValueError) as err:
+        cfg.validate()
+    msg = str(err.value)
+    assert f"TrainConfig.{field}={value_text} is invalid" in msg, msg
+    assert allowed in msg, msg
+    assert "\n" not in msg
+
+
+def test_invalid_config_fails_before_compiling():
+    """Program (used by train and sweep) validates first: no env is built, nothing compiles."""
+    with pytest.raises(ValueError, match="minibatches=7"):
+        Program(TrainConfig(num_envs=16, minibatches=7))
+    with pytest.raises(ValueError, match="gamma=1.5"):
+        expand_grid(TrainConfig(), {"gamma": [0.99, 1.5]})
+    with pytest.raises(ValueError, match=r"unknown option\(s\) \['bogus'\]"):
+        Program(TrainConfig(env_overrides={"bogus": 1}, num_envs=16))
+
+
+# --- files ---------------------------------------------------------------------------------------
+def test_yaml_with_env_options_and_grid(tmp_path):
+    path = tmp_path / "cfg.yaml"
+    path.write_text(
+        "algo: trpo\n"
+        "num_envs: 32\n"
+        "learning_rate: 1e-3        # YAML 1.1 reads this as a string; it must still be a float\n"
+        "clip_eps: 1               # an int for a float field\n"
+        "policy_hidden: [32, 16]\n"
+        "normalize_obs: false\n"
+        "env.ctrl_hz: 100\n"
+        "env.alive_bonus: 0.5\n"
+        "grid:\n"
+        "  seed: [0, 1, 2]\n"
+        "  learning_rate: [1.0e-3, 1.0e-4]\n")
+    cfg, grid = load_config(path, with_grid=True)
+    assert cfg.algo == "trpo" and cfg.num_envs == 32
+    assert cfg.learning_rate == 1e-3 and isinstance(cfg.learning_rate, float)
+    assert cfg.clip_eps == 1.0 and isinstance(cfg.clip_eps, float)
+    assert cfg.policy_hidden == (32, 16)
+    assert cfg.normalize_obs is False
+    assert dict(cfg.env_overrides) == {"ctrl_hz": 100, "alive_bonus": 0.5}
+    assert grid == {"seed": [0, 1, 2], "learning_rate": [1e-3, 1e-4]}
+    cfg.validate()
+    jobs = expand_grid(cfg, grid)
+    assert len(jobs) == 6
+    assert [c.seed for _, c in jobs] == [0, 0, 1, 1, 2, 2]
+    assert [c.learning_rate for _, c in jobs[:2]] == [1e-3, 1e-4]
+    assert all(c.static_key() == cfg.static_key() for _, c in jobs)
+    # without with_grid a grid is an error that points to the sweep
+    with pytest.raises(ValueError, match="grid"):
+        load_config(path)
+
+
+def test_yaml_without_grid_and_base(tmp_path):
+    path = tmp_path / "cfg.yml"
+    path.write_text("total_steps: 4096\n")
+    base = TrainConfig(num_envs=16, env_overrides={"ctrl_hz": 100})
+    cfg = load_config(path, base=base)
+    assert isinstance(cfg, TrainConfig)
+    assert (cfg.total_steps, cfg.num_envs, dict(cfg.env_overrides)) == (4096, 16, {"ctrl_hz": 100})
+    cfg2, grid = load_config(path, with_grid=True)
+    assert grid == {} and cfg2.num_envs == TrainConfig().num_envs
+
+
+def test_json_with_env_options_and_grid(tmp_path):
+    path = tmp_path / "cfg.json"
+    path.write_text(json.dumps({
+        "env": "go1", "algo": "ppo", "value_hidden": [64], "env.use_prior": False,
+        "env_overrides": {"ctrl_hz": 20}, "beta0": 1, "grid": {"arch": ["tiny", "small"]}}))
+    cfg, grid = load_config(path, with_grid=True)
+    assert cfg.env == "go1" and cfg.value_hidden == (64,)
+    assert dict(cfg.env_overrides) == {"use_prior": False, "ctrl_hz": 20}
+    assert cfg.beta0 == 1.0 and isinstance(cfg.beta0, float)
+    assert grid == {"arch": ["tiny", "small"]}
+    with pytest.raises(ValueError, match="grid"):
+        load_config(path)
+
+
+def test_bad_files(tmp_path):
+    listing = tmp_path / "list.json"
+    listing.write_text("[1, 2]")
+    with pytest.raises(ValueError, match="mapping"):
+        load_config(listing)
+    typo = tmp_path / "typo.yaml"
+    typo.write_text("learning_rat: 0.1\n")
+    with pytest.raises(ValueError, match="learning_rat"):
+        load_config(typo)
+
+
+def test_config_dict_round_trip():
+    cfg = TrainConfig(policy_hidden=(8, 8), env_overrides={"ctrl_hz": 100}, episode_seconds=2.0,
+                      out_dir="runs/x")
+    back = from_dict(json.loads(json.dumps(cfg.to_dict())))
+    assert back == cfg
+    assert back.policy_hidden == (8, 8)
+
+
+# --- key=value overrides ---------------------------------------------------------------------------
+def test_apply_overrides_coerces_types():
+    base = TrainConfig(env_overrides={"reset_noise": 0.01})
+    cfg = apply_overrides(base, [
+        "learning_rate=1", "gamma = 0.95", "num_envs=64", "rollout_length=16.0",
+        "policy_hidden=32", "value_hidden=(64, 64)", "normalize_obs=False", "bc_init=true",
+        "squash=0", "algo=trpo", "env.ctrl_hz=100", "out_dir=runs/a=b"])
+    assert cfg.learning_rate == 1.0 and isinstance(cfg.learning_rate, float)
+    assert cfg.gamma == 0.95
+    assert cfg.num_envs == 64 and cfg.rollout_length == 16 and isinstance(cfg.rollout_length, int)
+    assert cfg.policy_hidden == (32,) and cfg.value_hidden == (64, 64)
+    assert cfg.normalize_obs is False and cfg.bc_init is True and cfg.squash is False
+    assert cfg.algo == "trpo"
+    assert dict(cfg.env_overrides) == {"reset_noise": 0.01, "ctrl_hz": 100}
+    assert cfg.out_dir == "runs/a=b"
+    assert base == TrainConfig(env_overrides={"reset_noise": 0.01})   # base unchanged
+    cfg.validate()
+    assert apply_overrides(base, ["policy_hidden=[16, 8]"]).policy_hidden == (16, 8)
+    assert apply_overrides(base, ["policy_hidden=None"]).policy_hidden is None
+    assert apply_overrides(base, ["bc_init=no"]).bc_init is False
+
+
+def test_unknown_field_is_a_clear_error():
+    with pytest.raises(ValueError) as err:
+        apply_overrides(TrainConfig(), ["learning_rat=0.1"])
+    msg = str(err.value)
+    assert "unknown config field 'learning_rat'" in msg
+    assert "learning_rate" in msg            # the hint
+    assert "env." in msg                     # how to set env options
+    with pytest.raises(ValueError, match="key=value"):
+        apply_overrides(TrainConfig(), ["learning_rate"])
+    with pytest.raises(ValueError, match="unknown config field 'nope'"):
+        from_dict({"nope": 1})
+
+
+def test_override_then_validate_names_the_field():
+    cfg = apply_overrides(TrainConfig(num_envs=16), ["minibatches=7"])
+    with pytest.raises(ValueError, match=r"TrainConfig\.minibatches=7 is invalid"):
+        cfg.validate()
+
+
+# --- static key and hparams ------------------------------------------------------------------------
+def test_static_key_ignores_seed_numeric_and_output_fields():
+    base = TrainConfig(env_overrides={"ctrl_hz": 100})
+    same = base.replace(seed=3, learning_rate=1e-5, gamma=0.9, beta0=1.0, max_kl=0.05,
+                        reward_scale=2.0, out_dir="elsewhere", checkpoint=False)
+    assert base.static_key() == same.static_key()
+    assert hash(base.static_key()) == hash(same.static_key())
+    assert len({base.static_key(), same.static_key()}) == 1
+
+
+@pytest.mark.parametrize("changes", [
+    dict(arch="small"), dict(policy_hidden=(16, 16)), dict(value_hidden=(16,)),
+    dict(num_envs=128), dict(rollout_length=16), dict(algo="trpo"), dict(lr_schedule="cosine"),
+    dict(env="go1"), dict(env_overrides={"ctrl_hz": 200}), dict(episode_seconds=1.0),
+    dict(bc_init=True), dict(segments=5),
+])
+def test_static_key_differs_for_static_changes(changes):
+    base = TrainConfig(env_overrides={"ctrl_hz": 100})
+    assert base.static_key() != base.replace(**changes).static_key()
+
+
+def test_hparams_hold_the_numeric_fields():
+    cfg = TrainConfig(learning_rate=1e-3, gamma=0.97, beta0=0.7, max_kl=0.02, reward_scale=3.0)
+    hp = cfg.hparams()
+    assert isinstance(hp, HParams) and hp._fields == NUMERIC_FIELDS
+    for f in NUMERIC_FIELDS:
+        v = getattr(hp, f)
+        assert v.shape == () and v.dtype == jnp.float32, f
+        assert float(v) == np.float32(getattr(cfg, f)), f
+    assert float(hp.learning_rate) == np.float32(1e-3) and float(hp.max_kl) == np.float32(0.02)
+    fields = {f.name: f for f in dataclasses.fields(TrainConfig)}
+    for f in NUMERIC_FIELDS:                 # all numeric fields are float config fields
+        assert isinstance(fields[f].default, float), f
+    for f in ("seed", "num_envs", "rollout_length", "epochs", "minibatches", "arch", "algo"):
+        assert f not in NUMERIC_FIELDS
+
+
+def test_networks_and_arch_override():
+    assert TrainConfig(arch="tiny").networks == ((64, 64), (128, 128, 128))
+    assert TrainConfig(arch="tiny", policy_hidden=(8,)).networks == ((8,), (128, 128, 128))
+
+
+# --- schedules -------------------------------------------------------------------------------------
+@pytest.mark.parametrize("p", [0.0, 0.25, 0.5, 0.9, 1.0])
+def test_schedule_closed_forms(p):
+    start, end = 3.0, 1.0
+    assert float(schedule("constant", start, end, p)) == start
+    np.testing.assert_allclose(schedule("linear", start, end, p), start + (end - start) * p,
+                               rtol=1e-6)
+    np.testing.assert_allclose(schedule("cosine", start, end, jnp.float32(p)),
+                               end + (start - end) * 0.5 * (1 + math.cos(math.pi * p)),
+                               rtol=1e-6, atol=1e-6)
+
+
+def test_schedule_endpoints_and_midpoint():
+    for kind in ("linear", "cosine"):
+        np.testing.assert_allclose(schedule(kind, 3e-4, 0.0, jnp.float32(0.0)), 3e-4, rtol=1e-6)
+        np.testing.assert_allclose(schedule(kind, 3e-4, 0.0, jnp.float32(1.0)), 0.0, atol=1e-10)
+        np.testing.assert_allclose(schedule(kind, 3e-4, 0.0, jnp.float32(0.5)), 1.5e-4, rtol=1e-6)
+    # cosine is flatter than linear near the start: above it before the midpoint
+    assert float(schedule("cosine", 1.0, 0.0, jnp.float32(0.25))) > 0.75
+    with pytest.raises(ValueError, match="unknown schedule"):
+        schedule("step", 1.0, 0.0, 0.5)
+
+
+def test_imitation_weight_closed_forms():
+    beta0, decay = 2.0, 0.4
+    for p in (0.0, 0.1, 0.2, 0.39):
+        np.testing.assert_allclose(imitation_weight("linear", beta0, decay, jnp.float32(p)),
+                                   beta0 * (1 - p / decay), rtol=1e-5, atol=1e-7)
+    for p in (0.4, 0.5, 1.0):                # zero at progress = decay and after, never negative
+        assert float(imitation_weight("linear", beta0, decay, jnp.float32(p))) == 0.0
+    for p in (0.0, 0.4, 0.8, 1.0):
+        np.testing.assert_allclose(imitation_weight("exponential", beta0, decay, jnp.float32(p)),
+                                   beta0 * math.exp(-p / decay), rtol=1e-6)
+    assert float(imitation_weight("linear", 0.0, decay, 0.0)) == 0.0
+
+
+# --- iteration / segment rounding -------------------------------------------------------------------
+@pytest.mark.parametrize("total, envs, length, segments, per_seg, n_seg", [
+    (20_000, 16, 32, 10, 4, 10),      # 39 wanted iterations -> 10 x 4 = 40
+    (41 * 512, 16, 32, 10, 5, 9),     # 41 -> 9 x 5 = 45
+    (1024, 8, 8, 2, 8, 2),            # 16 -> 2 x 8 (the tests' tiny run)
+    (1000, 16, 32, 10, 1, 1),         # 1 whole iteration (1000 // 512), one segment
+    (512 * 7, 16, 32, 3, 3, 3),       # 7 -> 3 x 3 = 9
+    (512 * 100, 16, 32, 1, 100, 1),   # one segment holds everything
+])
+def test_iterations_and_segments_rounding(total, envs, length, segments, per_seg, n_seg):
+    cfg = TrainConfig(total_steps=total, num_envs=envs, rollout_length=length, segments=segments)
+    assert cfg.iterations_per_segment == per_seg
+    assert cfg.num_segments == n_seg
+    assert cfg.iterations == per_seg * n_seg
+
+
+def test_iterations_cover_the_budget():
+    for total in range(512, 512 * 60, 389):
+        for segments in (1, 2, 3, 7, 10):
+            cfg = TrainConfig(total_steps=total, num_envs=16, rollout_length=32, segments=segments)
+            wanted = total // cfg.batch_size
+            assert wanted <= cfg.iterations < wanted + cfg.iterations_per_segment
+            assert 1 <= cfg.num_segments <= segments
+            assert cfg.iterations == cfg.iterations_per_segment * cfg.num_segments

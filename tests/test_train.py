@@ -1,0 +1,324 @@
+"""End-to-end training: determinism, sweep == single runs, static-axis grouping, metric sanity,
+behaviour cloning, TRPO, checkpoints and resume.
+
+Compiling an MJX training program costs 20-70 s on CPU, so every test here uses one tiny static
+configuration (``TINY``) or a one-field variant of it, through module-scoped fixtures; the
+persistent compilation cache (``tests/conftest.py``) shares the compiled programs between the
+fixtures and with ``tests/test_cli_train.py``, which sets the same fields on the command line.
+Compiled programs: PPO init + segment (shared by every PPO ``train`` call; the BC-seeded init is
+the same program as ``algo="bc"``), the 2-job vmapped sweep program of ``TINY`` (shared with the
+CLI sweep) and of its ``policy_hidden=(8,)`` variant, BC init, TRPO init + segment.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import shutil
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+from walkerjax import checkpoint as ckpt
+from walkerjax.config import TrainConfig, from_dict
+from walkerjax.sweep import sweep
+from walkerjax.train import load_run, train
+
+# Keep in sync with tests/test_cli_train.py (same static config -> same compiled programs).
+TINY = dict(env="passive_walker", algo="ppo", total_steps=1024, num_envs=8, rollout_length=8,
+            epochs=2, minibatches=2, segments=2, policy_hidden=(16, 16), value_hidden=(16, 16),
+            episode_seconds=1.0, env_overrides={"ctrl_hz": 50}, lr_schedule="cosine",
+            beta0=0.5, beta_decay=0.5,
+            bc_steps=2048, bc_epochs=3, bc_batch_size=64, bc_learning_rate=1e-2)
+BASE = TrainConfig(**TINY)
+ITERS = 16                     # 1024 steps / (8 envs x 8 steps), in 2 segments of 8
+EPISODE_STEPS = 50             # 1 s at 50 Hz control (long enough for BC data to hold steps)
+METRIC_KEYS = ("env_steps", "episode_return", "episode_length", "episode_distance",
+               "policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction",
+               "imitation_loss", "imitation_weight", "ent_coef", "learning_rate",
+               "rollout_reward", "episodes_completed")
+RUN_FILES = ("config.json", "run_info.json", "metrics.csv", "learning_curve.png", "result.json")
+
+
+def _leaves(tree):
+    return [np.asarray(x) for x in jax.tree.leaves(tree)]
+
+
+def assert_trees_equal(a, b):
+    la, lb = _leaves(a), _leaves(b)
+    assert len(la) == len(lb) and la
+    for x, y in zip(la, lb):
+        np.testing.assert_array_equal(x, y)
+
+
+def trees_equal(a, b) -> bool:
+    return all(np.array_equal(x, y, equal_nan=True) for x, y in zip(_leaves(a), _leaves(b)))
+
+
+def assert_metrics_equal(a: dict, b: dict):
+    assert set(a) == set(b) and a
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+# --- fixtures: one call per distinct run -------------------------------------------------------
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("run")
+
+
+@pytest.fixture(scope="module")
+def base_run(run_dir):
+    """The reference run: seed 0, checkpointed into ``run_dir``."""
+    return train(BASE.replace(out_dir=str(run_dir)), progress=False)
+
+
+@pytest.fixture(scope="module")
+def base_again():
+    """The same config and seed again, without an out_dir (so no checkpoint files)."""
+    return train(BASE, progress=False)
+
+
+@pytest.fixture(scope="module")
+def other_run():
+    return train(BASE.replace(seed=1, learning_rate=1e-3), progress=False)
+
+
+SWEEP_GRID = {"policy_hidden": [(16, 16), (8,)], "seed": [0, 1], "learning_rate": [1e-3, 3e-4]}
+
+
+@pytest.fixture(scope="module")
+def sweep_result():
+    # chunk_size=2: each compiled call vmaps 2 jobs, the same program as the CLI's 2-seed sweep.
+    return sweep(BASE, SWEEP_GRID, chunk_size=2, progress=False)
+
+
+def _job(res, **point) -> int:
+    hits = [i for i, row in enumerate(res.rows) if all(row[k] == v for k, v in point.items())]
+    assert len(hits) == 1, (point, res.rows)
+    return hits[0]
+
+
+@pytest.fixture(scope="module")
+def bc_run():
+    return train(BASE.replace(algo="bc"), progress=False)
+
+
+@pytest.fixture(scope="module")
+def bc_init_run():
+    return train(BASE.replace(bc_init=True), progress=False)
+
+
+@pytest.fixture(scope="module")
+def trpo_run():
+    return train(BASE.replace(algo="trpo", lr_schedule="linear", max_kl=0.01), progress=False)
+
+
+# --- (a) determinism ---------------------------------------------------------------------------
+def test_same_seed_is_bit_identical(base_run, base_again, other_run):
+    assert_metrics_equal(base_run.metrics, base_again.metrics)
+    assert_trees_equal(base_run.params, base_again.params)
+    # ... and the comparison can tell runs apart: another seed/learning rate differs.
+    assert not trees_equal(base_run.params["policy"], other_run.params["policy"])
+    assert not np.array_equal(base_run.metrics["policy_loss"], other_run.metrics["policy_loss"])
+
+
+# --- (b) sweep == train ------------------------------------------------------------------------
+@pytest.mark.parametrize("seed, lr, which", [(0, 3e-4, "base_run"), (1, 1e-3, "other_run")])
+def test_sweep_rows_match_single_runs(sweep_result, seed, lr, which, request):
+    single = request.getfixturevalue(which)
+    assert (single.config.seed, single.config.learning_rate) == (seed, lr)
+    j = _job(sweep_result, policy_hidden=(16, 16), seed=seed, learning_rate=lr)
+    m, row = sweep_result.metrics[j], sweep_result.rows[j]
+    assert sweep_result.configs[j].static_key() == single.config.static_key()
+    for k in ("episode_return", "episode_length", "policy_loss", "value_loss", "approx_kl",
+              "rollout_reward", "learning_rate", "imitation_weight"):
+        assert m[k].shape == (ITERS,), k
+        np.testing.assert_allclose(m[k], single.metrics[k], rtol=1e-4, atol=1e-6, err_msg=k)
+    np.testing.assert_array_equal(m["env_steps"], single.metrics["env_steps"])
+    assert row["env_steps"] == single.metrics["env_steps"][-1] == BASE.iterations * BASE.batch_size
+    assert math.isclose(row["final_return"], single.final_return, rel_tol=1e-4, abs_tol=1e-6)
+    assert row["final_return"] == float(m["episode_return"][-1])
+    assert row["final_distance"] == float(m["episode_distance"][-1])
+
+
+def test_sweep_jobs_use_their_own_hyperparameters(sweep_result):
+    """The vmapped axis really carries each job's values (not the first job's)."""
+    a = sweep_result.metrics[_job(sweep_result, policy_hidden=(16, 16), seed=0, learning_rate=1e-3)]
+    b = sweep_result.metrics[_job(sweep_result, policy_hidden=(16, 16), seed=0, learning_rate=3e-4)]
+    c = sweep_result.metrics[_job(sweep_result, policy_hidden=(16, 16), seed=1, learning_rate=3e-4)]
+    assert a["learning_rate"][0] == np.float32(1e-3) and b["learning_rate"][0] == np.float32(3e-4)
+    assert not np.allclose(a["policy_loss"], b["policy_loss"])      # learning rate differs
+    assert not np.allclose(b["rollout_reward"], c["rollout_reward"])  # seed differs
+
+
+# --- (c) static axes ---------------------------------------------------------------------------
+def test_static_axis_gives_one_program_per_static_config(sweep_result):
+    assert len(sweep_result.rows) == len(sweep_result.configs) == len(sweep_result.metrics) == 8
+    assert sweep_result.programs == 2
+    assert len({c.static_key() for c in sweep_result.configs}) == 2
+    for row, cfg in zip(sweep_result.rows, sweep_result.configs):
+        assert cfg.policy_hidden == row["policy_hidden"]
+        assert (cfg.seed, cfg.learning_rate) == (row["seed"], row["learning_rate"])
+        assert row["env_steps"] == 1024
+    # the small-network group ran its own program: same seed and learning rate, other results
+    big = sweep_result.metrics[_job(sweep_result, policy_hidden=(16, 16), seed=0, learning_rate=1e-3)]
+    small = sweep_result.metrics[_job(sweep_result, policy_hidden=(8,), seed=0, learning_rate=1e-3)]
+    assert not np.allclose(big["policy_loss"], small["policy_loss"])
+
+
+# --- (d) metric sanity -------------------------------------------------------------------------
+def test_metrics_follow_the_schedules(base_run):
+    m, c = base_run.metrics, base_run.config
+    assert c.iterations == ITERS and c.num_segments == 2
+    for k in METRIC_KEYS:
+        assert k in m and m[k].shape == (ITERS,), k
+    i = np.arange(ITERS)
+    np.testing.assert_array_equal(m["env_steps"], (i + 1) * c.batch_size)
+    progress = i / ITERS
+    # beta(t) = beta0 * max(0, 1 - t / decay): 0.5 at the start, 0 from half-way on
+    np.testing.assert_allclose(m["imitation_weight"], 0.5 * np.maximum(0.0, 1.0 - progress / 0.5),
+                               rtol=1e-6, atol=1e-7)
+    assert m["imitation_weight"][0] == 0.5 and np.all(m["imitation_weight"][ITERS // 2:] == 0)
+    # cosine learning rate from 3e-4 to 0
+    np.testing.assert_allclose(m["learning_rate"], 3e-4 * 0.5 * (1 + np.cos(np.pi * progress)),
+                               rtol=1e-5, atol=1e-9)
+    np.testing.assert_allclose(m["ent_coef"], 1e-3, rtol=1e-6)        # constant schedule
+    # PPO's approximate KL ((r - 1) - log r >= 0) stays small on these tiny updates
+    assert np.all(np.isfinite(m["approx_kl"]))
+    assert np.all(m["approx_kl"] >= -1e-6) and np.all(m["approx_kl"] < 0.02)
+    for k in ("policy_loss", "value_loss", "entropy", "imitation_loss", "rollout_reward"):
+        assert np.all(np.isfinite(m[k])), k
+    # episodes of at most 50 steps complete within the first 7 iterations of 8 steps: the return
+    # is NaN until the first completion, then finite, and the lengths are at most the limit
+    done = m["episodes_completed"] > 0
+    assert done.any()
+    first = int(np.argmax(done))
+    assert first <= EPISODE_STEPS // BASE.rollout_length
+    assert np.all(np.isnan(m["episode_return"][:first]))
+    assert np.all(np.isfinite(m["episode_return"][first:]))
+    assert np.all(m["episode_length"][first:] <= EPISODE_STEPS)
+    assert np.all(m["episode_length"][first:] > 0)
+    assert base_run.final_return == float(m["episode_return"][-1])
+    assert base_run.compile_seconds > 0 and base_run.wall_seconds > 0
+
+
+# --- (e) behaviour cloning ---------------------------------------------------------------------
+def test_bc_only_run(bc_run):
+    assert bc_run.metrics == {}
+    bc = bc_run.bc_metrics
+    train_loss, test_loss = np.asarray(bc["bc_train_loss"]), np.asarray(bc["bc_test_loss"])
+    assert train_loss.shape == test_loss.shape == (BASE.bc_epochs,)
+    assert np.all(np.diff(train_loss) < 0), train_loss
+    assert test_loss[-1] < test_loss[0], test_loss
+    r2 = np.asarray(bc["bc_test_r2"])
+    assert r2.shape == (3,) and np.all(np.isfinite(r2)) and np.all(r2 <= 1.0)
+    assert np.all(r2 > 0), r2          # better than predicting each dimension's mean
+
+
+def test_bc_init_ppo_starts_from_the_bc_policy(bc_init_run, bc_run, base_run):
+    # the same seed gives the same behaviour cloning as algo="bc"
+    assert set(bc_init_run.bc_metrics) == {"bc_train_loss", "bc_test_loss", "bc_test_r2"}
+    for k in bc_run.bc_metrics:
+        np.testing.assert_array_equal(bc_init_run.bc_metrics[k], bc_run.bc_metrics[k])
+    assert base_run.bc_metrics == {}
+    # imitation_loss = |deterministic action - FSM label|^2 on the rollout states: in the first
+    # iteration it measures the initial policy, far closer to the expert after BC than from scratch
+    first_bc = bc_init_run.metrics["imitation_loss"][0]
+    first_scratch = base_run.metrics["imitation_loss"][0]
+    assert first_bc < 0.1 * first_scratch, (first_bc, first_scratch)
+    assert bc_init_run.metrics["env_steps"][-1] == 1024
+
+
+# --- (f) TRPO ----------------------------------------------------------------------------------
+def test_trpo_respects_the_trust_region(trpo_run):
+    m, c = trpo_run.metrics, trpo_run.config
+    for k in ("kl", "accepted", "backtracks", "improvement", "cg_residual", "value_loss",
+              "env_steps", "episode_return", "learning_rate"):
+        assert k in m and m[k].shape == (ITERS,), k
+    acc = m["accepted"]
+    assert set(np.unique(acc)) <= {0.0, 1.0}
+    assert acc.sum() >= 1
+    ok = acc == 1
+    assert np.all(m["kl"][ok] <= c.max_kl * 1.01 + 1e-7), m["kl"]
+    assert np.all(m["kl"][ok] >= 0)
+    assert np.all(m["improvement"][ok] > 0)
+    assert np.all((m["backtracks"] >= 0) & (m["backtracks"] <= c.max_backtracks))
+    assert np.all(m["backtracks"] == np.round(m["backtracks"]))
+    assert np.all(np.isfinite(m["cg_residual"])) and np.all(np.isfinite(m["value_loss"]))
+    # linear learning-rate schedule (of the value function here) from 3e-4 to 0
+    np.testing.assert_allclose(m["learning_rate"], 3e-4 * (1 - np.arange(ITERS) / ITERS),
+                               rtol=1e-5, atol=1e-9)
+    np.testing.assert_array_equal(m["env_steps"], (np.arange(ITERS) + 1) * c.batch_size)
+
+
+# --- (g) run directory, checkpoints, resume ----------------------------------------------------
+def test_run_dir_contents(base_run, run_dir):
+    for name in RUN_FILES:
+        assert (run_dir / name).is_file() and (run_dir / name).stat().st_size > 0, name
+    assert (run_dir / "params").is_dir()
+    assert ckpt.latest(run_dir).name == "segment_00002"
+    cfg = from_dict(json.loads((run_dir / "config.json").read_text()))
+    assert cfg == base_run.config
+    with open(run_dir / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == ITERS and [int(r["iteration"]) for r in rows] == list(range(1, ITERS + 1))
+    for k in ("env_steps", "episode_return", "policy_loss", "learning_rate"):
+        np.testing.assert_array_equal(np.array([float(r[k]) for r in rows], np.float32),
+                                      base_run.metrics[k], err_msg=k)
+    summary = json.loads((run_dir / "result.json").read_text())
+    assert summary["env_steps"] == 1024
+    assert summary["final_return"] == base_run.final_return
+    assert "jax" in json.loads((run_dir / "run_info.json").read_text())
+
+
+def test_load_run_restores_the_final_params(base_run, run_dir):
+    program, params = load_run(run_dir)
+    assert program.config.static_key() == base_run.config.static_key()
+    assert set(params) == {"policy", "value", "obs_stats"}
+    assert_trees_equal(params, base_run.params)
+
+
+def test_load_run_rejects_a_dir_without_a_run(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no finished run"):
+        load_run(tmp_path)
+
+
+class _Interrupt(Exception):
+    pass
+
+
+def test_resume_after_interruption_matches_the_uninterrupted_run(base_run, tmp_path):
+    cfg = BASE.replace(out_dir=str(tmp_path))
+
+    def crash_in_segment_2(info):      # dies after segment 2 ran, before its checkpoint
+        if info["segment"] == 2:
+            raise _Interrupt
+
+    with pytest.raises(_Interrupt):
+        train(cfg, progress=False, callback=crash_in_segment_2)
+    assert ckpt.latest(tmp_path).name == "segment_00001"
+    assert not (tmp_path / "params").exists()
+
+    seen = []
+    resumed = train(cfg, progress=False, callback=seen.append, resume=True)
+    assert [s["segment"] for s in seen] == [2]         # only the missing segment ran
+    assert_trees_equal(resumed.params, base_run.params)
+    assert_metrics_equal(resumed.metrics, base_run.metrics)   # incl. the pre-crash segment
+    for name in RUN_FILES:
+        assert (tmp_path / name).is_file(), name
+
+
+def test_resume_of_a_finished_run_recomputes_nothing(base_run, run_dir, tmp_path):
+    copy = tmp_path / "copy"
+    shutil.copytree(run_dir, copy)
+    seen = []
+    again = train(BASE.replace(out_dir=str(copy)), progress=False, callback=seen.append,
+                  resume=True)
+    assert seen == []
+    assert_trees_equal(again.params, base_run.params)
+    assert_metrics_equal(again.metrics, base_run.metrics)
+    assert json.loads((copy / "result.json").read_text())["env_steps"] == 1024
