@@ -96,9 +96,12 @@ def test_prior_phase_relations():
 def test_action_mappings():
     residual = Go1(use_prior=True, residual_scale=0.2)
     for t in (0.0, 0.3, 0.55):
-        np.testing.assert_allclose(residual.action_to_ctrl(jnp.zeros(12), t), trot_prior(t), atol=1e-6)
+        prior = trot_prior(t, thigh_phase=math.pi / 2)   # the env's default: the forward trot
+        np.testing.assert_allclose(residual.action_to_ctrl(jnp.zeros(12), t), prior, atol=1e-6)
         ctrl = residual.action_to_ctrl(jnp.full(12, 0.5), t)
-        np.testing.assert_allclose(ctrl, trot_prior(t) + 0.1, atol=1e-6)
+        np.testing.assert_allclose(ctrl, prior + 0.1, atol=1e-6)
+    seed_prior = Go1(use_prior=True, prior_thigh_phase=0.0)
+    np.testing.assert_allclose(seed_prior.action_to_ctrl(jnp.zeros(12), 0.3), trot_prior(0.3), atol=1e-6)
     lo, hi = residual._lo, residual._hi
     assert np.all(residual.action_to_ctrl(jnp.full(12, 100.0), 0.0) <= hi)
 

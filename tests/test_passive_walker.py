@@ -62,7 +62,7 @@ def programs():
             a = raw.expert_action(s)
             s = raw.step(s, a)
             d = s.pipeline_state
-            return s, {"action": a, "qpos": d.qpos, "qvel": d.qvel, "torso_x": d.xpos[torso, 0],
+            return s, {"action": a, "qpos": d.qpos, "qvel": d.qvel, "torso_x": d.qpos[0],
                        "obs": s.obs, "reward": s.reward, "done": s.done, "fsm": s.info["fsm"],
                        "x": s.metrics["x_position"], "vx": s.metrics["forward_velocity"]}
         return jax.lax.scan(body, state, None, length=WALK_STEPS)[1]
@@ -131,8 +131,8 @@ def _native_replay(mj_model, qpos0, actions, substeps, lo, hi, track_fsm=False):
                                                     d.qpos[2], d.qpos[4]))
         out["qpos"].append(d.qpos.copy())
         out["qvel"].append(d.qvel.copy())
-        out["torso_x"].append(d.xpos[torso, 0])
-        out["torso_z"].append(d.xpos[torso, 2])
+        out["torso_x"].append(d.qpos[0])               # the env reads positions from qpos (current)
+        out["torso_z"].append(1.3 + d.qpos[1])
         out["fsm"].append(modes)
     return {k: np.asarray(v) for k, v in out.items() if k != "fsm" or track_fsm}
 

@@ -3,6 +3,10 @@
 The multi-device part runs in a subprocess with ``XLA_FLAGS=--xla_force_host_platform_device_count=4``
 (this pytest process has already initialised JAX with one CPU device). A hang fails the test
 through the subprocess timeout (and a faulthandler traceback dumped shortly before it).
+
+The networks are 16 wide on purpose: with jaxlib 0.10.2, emulated CPU devices running batched
+LAPACK calls (orthogonal init's QR) big enough to be split over XLA:CPU's thread pool can
+deadlock that pool on a machine with few cores (see docs/multi_gpu.md, "CPU caveat").
 """
 
 from __future__ import annotations

@@ -115,7 +115,12 @@ def _to_host(tree):
 def _programs(program: Program, mesh: Mesh):
     """(init, run_segment) over a job axis: ``jit(vmap(f))`` on one device; on several, ``shard_map``
     over the mesh with each device vmapping its block of jobs (in and out sharded along ``AXIS``)."""
-    fns = jax.vmap(program.init), jax.vmap(program.run_segment)
+    # Jobs are initialised one after another (lax.map) rather than vmapped: a vmapped orthogonal
+    # init is a batched QR, which deadlocks jaxlib 0.10's CPU LAPACK thread pool; init is cheap.
+    def init(keys, hps):
+        return jax.lax.map(lambda a: program.init(*a), (keys, hps))
+
+    fns = init, jax.vmap(program.run_segment)
     if mesh.devices.size > 1:
         spec = PartitionSpec(AXIS)
         # check_vma=False: the per-device program is the unchanged single-device training program

@@ -85,7 +85,8 @@ class MjxEnv(Env):
         self.n_substeps = int(n_substeps)
         self._naconmax_per_env = naconmax_per_env
         self._njmax = njmax
-        self.mjx_model = mjx.put_model(mj_model, impl=backend)
+        # On this process's first device: with several hosts, jax.devices()[0] may belong to another.
+        self.mjx_model = mjx.put_model(mj_model, impl=backend, device=jax.local_devices()[0])
         if backend == "warp":
             # Warp's printf on solver-iteration overflow is noise for our deliberately few iterations.
             self.mjx_model = self.mjx_model.tree_replace({"opt._impl.warn_overflow": 0})
