@@ -59,7 +59,7 @@ def main():
             for k in ("env_steps", "episode_return", "episode_length", "kl", "accepted"):
                 if k in m:
                     curves[f"{name}_seed{seed}_{k}"] = m[k]
-            policy = lambda s, p=params: program.act(p["policy"], p["obs_stats"], s.obs)  # noqa: E731
+            policy = program.policy_fn(params)
             summ, traj = evaluate("go1", policy, episodes=args.eval_episodes, seed=100 + seed,
                                   env_overrides=dict(cfg.env_overrides), record_qpos=True)
             ev = {k: summ[k] for k in ("mean_distance", "mean_speed", "fall_rate", "mean_length_s")}

@@ -91,7 +91,7 @@ def main():
             curves[f"{name}_seed{seed}_env_steps"] = steps
             curves[f"{name}_seed{seed}_distance"] = dist
             curves[f"{name}_seed{seed}_return"] = m["episode_return"]
-            policy = lambda s, p=params: program.act(p["policy"], p["obs_stats"], s.obs)  # noqa: E731
+            policy = program.policy_fn(params)
             runs.append({"seed": seed, "final_distance": float(dist[-1]),
                          "steps_to_threshold": steps_to(steps, dist, args.threshold),
                          "walk": walk(policy, args.eval_episodes)})

@@ -184,25 +184,34 @@ def cmd_expert(args) -> int:
                            title=f"{args.env}: expert, episode 0 (seed {args.seed})")
     log(f"wrote {gait}")
     if args.video != "none":
-        n = int(np.asarray(traj["alive"])[:, 0].sum())
-        qpos = np.concatenate([traj["qpos0"][0][None], traj["qpos"][:n, 0]])
-        suffix = ".gif" if args.video == "gif" else ".mp4"
-        if args.video == "mp4" and not viz.mp4_available():
-            log("no ffmpeg writer (pip install imageio-ffmpeg) - writing a GIF instead")
-        log(f"rendering episode 0 ({n * dt:.1f} s)...")
-        t1 = time.perf_counter()
-        try:
-            video = viz.render_video(env, qpos, out / f"episode{suffix}", method=args.render)
-        except RuntimeError as e:
-            raise UsageError(str(e)) from None
-        method = viz.last_render_method
-        how = (f"MuJoCo OpenGL renderer, MUJOCO_GL={method[3:]}" if method.startswith("gl:")
-               else "matplotlib stick figure")
-        log(f"wrote {video} ({how}; {time.perf_counter() - t1:.1f} s)")
-        result.update(video=os.path.basename(video), video_renderer=method)
+        result.update(_write_video(env, traj, dt, out / "episode", args.video, args.render))
     write_json(out / "result.json", result)
     log(f"wrote {out / 'result.json'}")
     return 0
+
+
+def _write_video(env, traj, dt: float, stem: Path, video: str, render: str = "auto") -> dict:
+    """Renders episode 0 of ``traj`` to ``stem.gif``/``.mp4``; returns the result.json entries."""
+    import numpy as np
+
+    from walkerjax import viz
+    n = int(np.asarray(traj["alive"])[:, 0].sum())
+    qpos = np.concatenate([traj["qpos0"][0][None], traj["qpos"][:n, 0]])
+    suffix = ".gif" if video == "gif" else ".mp4"
+    if suffix == ".mp4" and not viz.mp4_available():
+        if video == "mp4":
+            log("no ffmpeg writer (pip install imageio-ffmpeg) - writing a GIF instead")
+    log(f"rendering episode 0 ({n * dt:.1f} s)...")
+    t1 = time.perf_counter()
+    try:
+        path = viz.render_video(env, qpos, stem.with_suffix(suffix), method=render)
+    except RuntimeError as e:
+        raise UsageError(str(e)) from None
+    method = viz.last_render_method
+    how = (f"MuJoCo OpenGL renderer, MUJOCO_GL={method[3:]}" if method.startswith("gl:")
+           else "matplotlib stick figure")
+    log(f"wrote {path} ({how}; {time.perf_counter() - t1:.1f} s)")
+    return {"video": os.path.basename(path), "video_renderer": method}
 
 
 def _has_expert(name: str) -> bool:
@@ -275,9 +284,8 @@ def cmd_train(args) -> int:
 
 def _evaluate_run(program, params, out: Path, episodes: int, video: str, seed: int = 1) -> dict:
     from walkerjax import evaluation, viz
-    import numpy as np
     cfg = program.config
-    policy = lambda state: program.act(params["policy"], params["obs_stats"], state.obs)  # noqa: E731
+    policy = program.policy_fn(params)
     log(f"evaluating the deterministic policy on {episodes} episodes...")
     summary, traj = evaluation.evaluate(cfg.env, policy, episodes=episodes, seed=seed,
                                         env_overrides=dict(cfg.env_overrides), record_qpos=True,
@@ -290,10 +298,7 @@ def _evaluate_run(program, params, out: Path, episodes: int, video: str, seed: i
     env = evaluation.get_eval_env(cfg.env, cfg.episode_seconds, **dict(cfg.env_overrides))
     viz.gait_figure(traj, summary["dt"], 0, out / "eval_gait.png", model=env, title=f"{cfg.env}: policy")
     if video != "none":
-        n = int(np.asarray(traj["alive"])[:, 0].sum())
-        qpos = np.concatenate([traj["qpos0"][0][None], traj["qpos"][:n, 0]])
-        suffix = ".gif" if video == "gif" or not viz.mp4_available() else ".mp4"
-        result["video"] = os.path.basename(viz.render_video(env, qpos, out / f"eval_episode{suffix}"))
+        result.update(_write_video(env, traj, summary["dt"], out / "eval_episode", video))
     write_json(out / "eval.json", result)
     log(f"wrote {out / 'eval.json'}, {out / 'eval_gait.png'}" + (f", {out / result['video']}" if "video" in result else ""))
     return result

@@ -42,8 +42,7 @@ class TrainResult:
 
     def policy_fn(self) -> Callable:
         """Deterministic policy ``state -> action`` for :func:`walkerjax.evaluation.evaluate`."""
-        prog, p = self.program, self.params
-        return lambda state: prog.act(p["policy"], p["obs_stats"], state.obs)
+        return self.program.policy_fn(self.params)
 
     @property
     def final_return(self) -> float:

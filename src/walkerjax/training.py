@@ -341,3 +341,11 @@ class Program:
         if self.config.normalize_obs:
             obs = normalization.normalize(obs_stats, obs)
         return self.policy(policy_params)(obs)
+
+    def _act_on_state(self, policy_params, obs_stats, state):
+        return self.act(policy_params, obs_stats, state.obs)
+
+    def policy_fn(self, params: dict):
+        """``state -> action`` for :func:`walkerjax.evaluation.evaluate`; the parameters travel as
+        pytree leaves (a ``Partial``), so new weights reuse the compiled evaluation program."""
+        return jax.tree_util.Partial(self._act_on_state, params["policy"], params["obs_stats"])
