@@ -83,8 +83,10 @@ class Program:
     def __init__(self, config: TrainConfig):
         self.config = config.validate()
         c = self.config
-        self.env = make_env(c.env, backend=c.backend, episode_seconds=c.episode_seconds,
-                            **dict(c.env_overrides))
+        overrides = dict(c.env_overrides)
+        if c.backend == "warp":
+            overrides.setdefault("warp_worlds", c.num_envs)
+        self.env = make_env(c.env, backend=c.backend, episode_seconds=c.episode_seconds, **overrides)
         self.has_expert = hasattr(self.env.unwrapped, "expert_action")
         if c.bc_init or c.algo == "bc":
             if not self.has_expert:

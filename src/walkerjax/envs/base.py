@@ -75,7 +75,8 @@ class MjxEnv(Env):
     """
 
     def __init__(self, mj_model: mujoco.MjModel, n_substeps: int, backend: str = "jax",
-                 naconmax_per_env: int | None = None, njmax: int | None = None):
+                 naconmax_per_env: int | None = None, njmax: int | None = None,
+                 warp_worlds: int = 1024):
         if backend not in BACKENDS:
             raise ValueError(f"backend={backend!r} is not supported; choose one of {BACKENDS}")
         if n_substeps < 1:
@@ -85,6 +86,9 @@ class MjxEnv(Env):
         self.n_substeps = int(n_substeps)
         self._naconmax_per_env = naconmax_per_env
         self._njmax = njmax
+        if warp_worlds < 1:
+            raise ValueError(f"warp_worlds must be >= 1, got {warp_worlds}")
+        self.warp_worlds = int(warp_worlds)
         # On this process's first device: with several hosts, jax.devices()[0] may belong to another.
         self.mjx_model = mjx.put_model(mj_model, impl=backend, device=jax.local_devices()[0])
         if backend == "warp":
@@ -92,12 +96,12 @@ class MjxEnv(Env):
             self.mjx_model = self.mjx_model.tree_replace({"opt._impl.warn_overflow": 0})
 
     # --- physics -----------------------------------------------------------------------------
-    def make_data(self, qpos: jax.Array, qvel: jax.Array, batch_hint: int = 1) -> Any:
+    def make_data(self, qpos: jax.Array, qvel: jax.Array) -> Any:
         """Fresh MJX data at (qpos, qvel) with derived quantities computed (``mjx.forward``)."""
         if self.backend == "warp":
             kw = {}
             if self._naconmax_per_env is not None:
-                kw["naconmax"] = self._naconmax_per_env * batch_hint
+                kw["naconmax"] = self._naconmax_per_env * self.warp_worlds
             if self._njmax is not None:
                 kw["njmax"] = self._njmax
             data = mjx.make_data(self.mj_model, impl="warp", **kw)

@@ -1,0 +1,43 @@
+"""The ``backend="warp"`` seam: MJX's MuJoCo Warp implementation (here on the Warp CPU device)
+drives the same env code and tracks the pure-JAX backend."""
+
+import jax
+import numpy as np
+import pytest
+
+import walkerjax as wj
+
+pytest.importorskip("warp")
+
+N_ENVS, STEPS = 4, 400   # 2 s of walking at 200 Hz
+
+
+def _walk(backend: str) -> np.ndarray:
+    env = wj.make_env("passive_walker", backend=backend, warp_worlds=N_ENVS)
+    expert = jax.vmap(env.unwrapped.expert_action)
+
+    @jax.jit
+    def run(keys):
+        s = jax.vmap(env.reset)(keys)
+
+        def body(s, _):
+            s = jax.vmap(env.step)(s, expert(s))
+            return s, s.metrics["x_position"]
+
+        return jax.lax.scan(body, s, None, length=STEPS)[1]
+
+    return np.asarray(run(jax.random.split(jax.random.PRNGKey(0), N_ENVS)))
+
+
+def test_warp_backend_tracks_jax_backend():
+    x_jax, x_warp = _walk("jax"), _walk("warp")
+    assert np.all(x_jax[-1] > 2.0)                      # the expert walked in both
+    # float32 on both sides, different solver code: measured max |dx| 1.9e-3 m after 2 s. With the
+    # contact buffer sized for 1 world instead of 4 (the overflow bug this guards), one world
+    # drifted by 7 cm.
+    np.testing.assert_allclose(x_warp, x_jax, atol=5e-3)
+
+
+def test_warp_worlds_must_be_positive():
+    with pytest.raises(ValueError, match="warp_worlds"):
+        wj.make_env("passive_walker", warp_worlds=0)
