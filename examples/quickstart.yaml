@@ -11,5 +11,6 @@ num_envs: 64
 rollout_length: 32
 epochs: 4
 minibatches: 8
-learning_rate: 3.0e-4
+learning_rate: 1.0e-4
+init_std: 0.1          # start exploring close to the cloned gait (the seed used sigma = 0.1)
 segments: 10
