@@ -52,7 +52,6 @@ def programs():
     env = _env()
     raw = env.unwrapped
     venv = VmapWrapper(env)
-    torso = raw.mj_model.body("torso").id
 
     raw_reset4 = jax.jit(jax.vmap(raw.reset))
 

@@ -139,8 +139,6 @@ def cmd_expert(args) -> int:
     overrides = parse_overrides(_flatten(args.overrides))
     setup_compilation_cache()
 
-    import numpy as np
-
     from walkerjax import evaluation, viz
 
     try:

@@ -21,7 +21,6 @@ Termination: torso below ``min_torso_height`` or ``|pitch| > max_pitch``.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from pathlib import Path
 

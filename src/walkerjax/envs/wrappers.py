@@ -9,7 +9,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from walkerjax.envs.base import Env, State
+from walkerjax.envs.base import Env
 
 EPISODE_STATS = ("return", "length", "distance")
 _TRANSITION_INFO = ("episode", "completed", "rng", "terminal_obs", "truncation")
