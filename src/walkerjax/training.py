@@ -77,6 +77,32 @@ def _adam(max_grad_norm, learning_rate):
                        optax.scale(-learning_rate))
 
 
+def sgd_epoch(params, opt_state, tx, loss_fn, data, key, minibatches: int):
+    """One epoch of minibatch gradient steps over ``data`` (a pytree with a leading sample axis).
+
+    Samples are shuffled and split into ``minibatches`` equal minibatches (a remainder is dropped);
+    ``loss_fn(params, minibatch, key) -> (loss, metrics)``. Returns the new params and optimiser
+    state and the metrics stacked over minibatches. PPO, TRPO's value regression and behaviour
+    cloning all train through this loop.
+    """
+    n = jax.tree.leaves(data)[0].shape[0]
+    size = n // minibatches
+    k_perm, k_loss = jax.random.split(key)
+    idx = jax.random.permutation(k_perm, n)[: minibatches * size].reshape(minibatches, size)
+
+    def step(carry, inp):
+        params, opt_state = carry
+        i, k = inp
+        mb = jax.tree.map(lambda x: x[i], data)
+        (_, metrics), grads = jax.value_and_grad(loss_fn, has_aux=True)(params, mb, k)
+        updates, opt_state = tx.update(grads, opt_state, params)
+        return (optax.apply_updates(params, updates), opt_state), metrics
+
+    (params, opt_state), metrics = jax.lax.scan(
+        step, (params, opt_state), (idx, jax.random.split(k_loss, minibatches)))
+    return params, opt_state, metrics
+
+
 class Program:
     """Pure training functions for one static configuration (see module docstring)."""
 
@@ -175,21 +201,13 @@ class Program:
         def predict(params, x):
             return jax.vmap(self.policy(params))(x)
 
-        def loss_fn(params, x, y):
-            return bc_lib.bc_loss(predict(params, x), y, c.bc_loss)
+        def loss_fn(params, xy, _key):
+            loss = bc_lib.bc_loss(predict(params, xy[0]), xy[1], c.bc_loss)
+            return loss, loss
 
         def epoch(carry, k):
-            params, opt_state = carry
-            idx = jax.random.permutation(k, n_train)[: n_batches * batch].reshape(n_batches, batch)
-
-            def sgd(carry, i):
-                params, opt_state = carry
-                loss, g = jax.value_and_grad(loss_fn)(params, x_train[i], y_train[i])
-                upd, opt_state = tx.update(g, opt_state, params)
-                return (optax.apply_updates(params, upd), opt_state), loss
-
-            (params, opt_state), losses = jax.lax.scan(sgd, (params, opt_state), idx)
-            return (params, opt_state), (jnp.mean(losses), loss_fn(params, x_test, y_test))
+            params, opt_state, losses = sgd_epoch(*carry, tx, loss_fn, (x_train, y_train), k, n_batches)
+            return (params, opt_state), (jnp.mean(losses), loss_fn(params, (x_test, y_test), k)[0])
 
         (params, _), (train_loss, test_loss) = jax.lax.scan(
             epoch, (policy_params, tx.init(policy_params)), jax.random.split(k_train, c.bc_epochs))
@@ -267,7 +285,6 @@ class Program:
         ent = schedule(c.ent_schedule, hp.ent_coef, hp.ent_coef_final, progress)
         beta = imitation_weight(c.beta_schedule, hp.beta0, hp.beta_decay, progress)
         tx = _adam(hp.max_grad_norm, lr)
-        mb_size = c.batch_size // c.minibatches
 
         def loss_fn(params, mb, k):
             pol, val = params
@@ -276,21 +293,8 @@ class Program:
                             normalize_advantage=c.normalize_advantage)
 
         def epoch(carry, k):
-            params, opt_state = carry
-            k_perm, k_loss = jax.random.split(k)
-            perm = jax.random.permutation(k_perm, c.batch_size)
-            mbs = jax.tree.map(lambda x: x[perm].reshape((c.minibatches, mb_size) + x.shape[1:]), batch)
-
-            def sgd(carry, inp):
-                params, opt_state = carry
-                mb, kk = inp
-                (_, m), g = jax.value_and_grad(loss_fn, has_aux=True)(params, mb, kk)
-                upd, opt_state = tx.update(g, opt_state, params)
-                return (optax.apply_updates(params, upd), opt_state), m
-
-            carry, m = jax.lax.scan(sgd, (params, opt_state),
-                                    (mbs, jax.random.split(k_loss, c.minibatches)))
-            return carry, m
+            params, opt_state, m = sgd_epoch(*carry, tx, loss_fn, batch, k, c.minibatches)
+            return (params, opt_state), m
 
         (params, opt_state), m = jax.lax.scan(epoch, ((ts.policy, ts.value), ts.opt_state),
                                               jax.random.split(key, c.epochs))
@@ -308,21 +312,16 @@ class Program:
                                    cg_iters=c.cg_iters, backtrack_coef=hp.backtrack_coef,
                                    max_backtracks=c.max_backtracks)
         tx = _adam(hp.max_grad_norm, lr)
-        mb_size = c.batch_size // c.minibatches
 
-        def value_loss(params, obs, target):
-            return 0.5 * jnp.mean((jax.vmap(self.value(params))(obs) - target) ** 2)
+        def value_loss(params, mb, _key):
+            obs, target = mb
+            loss = 0.5 * jnp.mean((jax.vmap(self.value(params))(obs) - target) ** 2)
+            return loss, loss
 
         def epoch(carry, k):
-            perm = jax.random.permutation(k, c.batch_size).reshape(c.minibatches, mb_size)
-
-            def sgd(carry, idx):
-                params, opt_state = carry
-                loss, g = jax.value_and_grad(value_loss)(params, batch.obs[idx], batch.target[idx])
-                upd, opt_state = tx.update(g, opt_state, params)
-                return (optax.apply_updates(params, upd), opt_state), loss
-
-            return jax.lax.scan(sgd, carry, perm)
+            params, opt_state, losses = sgd_epoch(*carry, tx, value_loss, (batch.obs, batch.target),
+                                                  k, c.minibatches)
+            return (params, opt_state), losses
 
         (value, opt_state), losses = jax.lax.scan(epoch, (ts.value, ts.opt_state),
                                                   jax.random.split(key, c.epochs))
