@@ -33,6 +33,8 @@ def main():
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--eval-episodes", type=int, default=8)
     p.add_argument("--variants", nargs="+", default=["trpo_prior", "trpo_scratch", "ppo_prior"])
+    p.add_argument("--phase-obs", action="store_true", help="append the gait phase (sin, cos) to the observation")
+    p.add_argument("--max-kl", type=float, default=0.01)
     args = p.parse_args()
     out = Path(os.environ.get("OUT", "examples/results"))
     out.mkdir(parents=True, exist_ok=True)
@@ -40,11 +42,12 @@ def main():
                           rollout_length=args.rollout_length, total_steps=args.total_steps,
                           policy_hidden=(128, 128), value_hidden=(128, 128),
                           state_dependent_std=False, init_std=0.5, gamma=0.99, gae_lambda=0.97,
-                          epochs=5, minibatches=8, learning_rate=3e-4, segments=5)
+                          epochs=5, minibatches=8, learning_rate=3e-4, max_kl=args.max_kl, segments=5)
+    env = {"phase_obs": args.phase_obs}
     variants = {
-        "trpo_prior": base.replace(env_overrides={"use_prior": True}),
-        "trpo_scratch": base.replace(env_overrides={"use_prior": False}),
-        "ppo_prior": base.replace(algo="ppo", env_overrides={"use_prior": True}, epochs=4,
+        "trpo_prior": base.replace(env_overrides={**env, "use_prior": True}),
+        "trpo_scratch": base.replace(env_overrides={**env, "use_prior": False}),
+        "ppo_prior": base.replace(algo="ppo", env_overrides={**env, "use_prior": True}, epochs=4,
                                   minibatches=8, ent_coef=1e-3),
     }
     report = {"args": vars(args), "run_info": run_info(), "variants": {}}

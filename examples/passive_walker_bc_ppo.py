@@ -4,10 +4,11 @@
    curves, held-out R^2 per action dimension, and each BC policy's own walking (deterministic,
    10 s episodes).
 2. PPO from the BC weights with the decaying imitation term vs PPO from scratch, same budget and
-   seeds (vmapped in one compiled call per variant): distance per episode vs env steps, env steps to reach a distance threshold, and the final
-   policies' walking compared with the FSM expert.
+   seeds (vmapped in one compiled call per variant, the BC-seeded call also over the imitation
+   weight's decay length): distance per episode vs env steps, env steps to reach distance
+   thresholds, and the final policies' walking compared with the FSM expert.
 
-    python examples/passive_walker_bc_ppo.py --total-steps 20000000 --num-envs 2048
+    python examples/passive_walker_bc_ppo.py --total-steps 5000000 --num-envs 128 --beta-decays 0.5 1.0
 Writes bc_ppo.json and bc_ppo_curves.npz under $OUT (default examples/results/); plot them with
 examples/plot_results.py.
 """
@@ -33,8 +34,16 @@ def walk(policy, episodes):
     return {k: s[k] for k in ("mean_distance", "std_distance", "mean_speed", "fall_rate")}
 
 
-def steps_to(curve_steps, curve_dist, threshold):
-    hit = np.nonzero(np.nan_to_num(curve_dist, nan=-1e9) >= threshold)[0]
+def steps_to(curve_steps, curve_dist, threshold, window=10):
+    """First env-step count at which the moving mean of the distance curve reaches ``threshold``."""
+    d = np.asarray(curve_dist, float)
+    ok = np.isfinite(d)
+    csum, cnt = np.cumsum(np.where(ok, d, 0.0)), np.cumsum(ok)
+    def windowed(a):                      # sum over the last `window` iterations
+        return a - np.concatenate([np.zeros(window), a[:-window]])[: len(a)]
+    n = windowed(cnt)
+    mean = np.where(n > 0, windowed(csum) / np.maximum(n, 1), -np.inf)
+    hit = np.nonzero(mean >= threshold)[0]
     return int(curve_steps[hit[0]]) if hit.size else None
 
 
@@ -47,7 +56,16 @@ def main():
     p.add_argument("--bc-epochs", type=int, default=30)
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--eval-episodes", type=int, default=20)
-    p.add_argument("--threshold", type=float, default=12.0, help="distance [m] for steps-to-threshold")
+    p.add_argument("--minibatches", type=int, default=8)
+    p.add_argument("--learning-rate", type=float, default=1e-4)
+    p.add_argument("--gamma", type=float, default=0.999,
+                   help="0.999 at 200 Hz is a 5 s horizon; 0.99 (0.5 s) does not see a fall coming")
+    p.add_argument("--init-std", type=float, default=0.1)
+    p.add_argument("--beta0", type=float, default=1.0)
+    p.add_argument("--beta-decays", type=float, nargs="+", default=[0.5],
+                   help="fractions of training over which beta decays linearly to 0")
+    p.add_argument("--thresholds", type=float, nargs="+", default=[8.0, 12.0, 16.0],
+                   help="distances [m] for env-steps-to-threshold (on a 10-iteration moving mean)")
     p.add_argument("--skip-bc-losses", action="store_true")
     args = p.parse_args()
     out = Path(os.environ.get("OUT", "examples/results"))
@@ -77,28 +95,35 @@ def main():
 
     base = wj.TrainConfig(env="passive_walker", algo="ppo", num_envs=args.num_envs,
                           rollout_length=args.rollout_length, total_steps=args.total_steps,
-                          bc_steps=args.bc_steps, bc_epochs=args.bc_epochs, segments=10,
-                          learning_rate=3e-4, ent_coef=1e-3)
-    variants = {"scratch": base, "bc_seeded": base.replace(bc_init=True, beta0=1.0, beta_decay=0.5)}
+                          minibatches=args.minibatches, learning_rate=args.learning_rate,
+                          gamma=args.gamma, init_std=args.init_std, ent_coef=1e-3,
+                          bc_steps=args.bc_steps, bc_epochs=args.bc_epochs, segments=10)
+    # Scratch and BC-seeded PPO differ only in bc_init and the imitation term; the BC-seeded
+    # call vmaps seeds x beta_decay (one compiled program), the scratch call vmaps seeds.
+    calls = {"scratch": (base, {"seed": args.seeds}),
+             "bc_seeded": (base.replace(bc_init=True, beta0=args.beta0),
+                           {"seed": args.seeds, "beta_decay": args.beta_decays})}
     report["ppo"] = {}
-    for name, cfg in variants.items():
-        res = wj.sweep(cfg, {"seed": args.seeds}, keep_params=True)   # seeds vmapped: one call
+    for call, (cfg, grid) in calls.items():
+        res = wj.sweep(cfg, grid, keep_params=True)
         program = Program(cfg)
-        runs = []
         for row, m, params in zip(res.rows, res.metrics, res.params):
             seed = row["seed"]
+            name = call if call == "scratch" else f"bc_seeded_decay{row['beta_decay']:g}"
             steps, dist = m["env_steps"], m["episode_distance"]
             curves[f"{name}_seed{seed}_env_steps"] = steps
             curves[f"{name}_seed{seed}_distance"] = dist
             curves[f"{name}_seed{seed}_return"] = m["episode_return"]
-            policy = program.policy_fn(params)
-            runs.append({"seed": seed, "final_distance": float(dist[-1]),
-                         "steps_to_threshold": steps_to(steps, dist, args.threshold),
-                         "walk": walk(policy, args.eval_episodes)})
-            print(name, runs[-1], flush=True)
-        report["ppo"][name] = {"runs": runs, "compile_s": res.compile_seconds,
-                               "wall_s": res.wall_seconds, "steps_per_s": res.steps_per_second}
-        (out / "bc_ppo.json").write_text(json.dumps(report, indent=2, default=float))  # after each variant
+            run = {"seed": seed, "final_distance": float(dist[-1]),
+                   "steps_to": {f"{t:g}m": steps_to(steps, dist, t) for t in args.thresholds},
+                   "walk": walk(program.policy_fn(params), args.eval_episodes)}
+            entry = report["ppo"].setdefault(name, {"runs": [], "compile_s": res.compile_seconds,
+                                                    "wall_s": res.wall_seconds,
+                                                    "steps_per_s": res.steps_per_second,
+                                                    "jobs_in_call": len(res.rows)})
+            entry["runs"].append(run)
+            print(name, run, flush=True)
+        (out / "bc_ppo.json").write_text(json.dumps(report, indent=2, default=float))  # after each call
         np.savez(out / "bc_ppo_curves.npz", **curves)
     (out / "bc_ppo.json").write_text(json.dumps(report, indent=2, default=float))
     np.savez(out / "bc_ppo_curves.npz", **curves)

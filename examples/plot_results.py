@@ -14,8 +14,8 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
 
 def _mean_std(curves, prefix, key, seeds):
@@ -36,11 +36,12 @@ def bc_ppo(folder: Path) -> None:
         fig.tight_layout(); fig.savefig(folder / "bc_losses.png", dpi=110); plt.close(fig)
     seeds = rep["args"]["seeds"]
     fig, ax = plt.subplots(figsize=(6.5, 4))
-    for name, color in (("scratch", "tab:gray"), ("bc_seeded", "tab:blue")):
+    for name in rep["ppo"]:
         x = curves[f"{name}_seed{seeds[0]}_env_steps"]
         m, s = _mean_std(curves, name, "distance", seeds)
-        ax.plot(x, m, color=color, label=f"{name.replace('_', '-')} PPO ({len(seeds)} seeds)")
-        ax.fill_between(x, m - s, m + s, color=color, alpha=0.25)
+        label = name.replace("bc_seeded_decay", "BC-seeded PPO, beta decay ").replace("scratch", "scratch PPO")
+        ax.plot(x, m, label=f"{label} ({len(seeds)} seeds)")
+        ax.fill_between(x, m - s, m + s, alpha=0.25)
     ax.axhline(rep["expert"]["mean_distance"], color="k", ls="--", label="FSM expert")
     ax.set_xlabel("env steps"); ax.set_ylabel("distance per episode [m]"); ax.grid(alpha=.3)
     ax.legend(); fig.tight_layout(); fig.savefig(folder / "bc_ppo_curves.png", dpi=110); plt.close(fig)
