@@ -80,7 +80,7 @@ def main():
     if best is not None:
         _, name, seed, traj = best
         report["best_prior_policy"] = {"variant": name, "seed": seed}
-        np.savez(out / "go1_best_traj.npz", qpos0=traj["qpos0"][:, 0], qpos=traj["qpos"][:, 0],
+        np.savez(out / "go1_best_traj.npz", qpos0=traj["qpos0"][0], qpos=traj["qpos"][:, 0],
                  foot_contact=traj["foot_contact"][:, 0], alive=traj["alive"][:, 0],
                  forward_velocity=traj["forward_velocity"][:, 0])
     (out / "go1.json").write_text(json.dumps(report, indent=2, default=float))

@@ -1,8 +1,8 @@
 """Figures from the experiment scripts' JSON/npz outputs (run where matplotlib is installed).
 
     python examples/plot_results.py examples/results
-Writes bc_losses.png, bc_ppo_curves.png, go1_curves.png, go1_gait.png and go1_policy.gif when the
-corresponding inputs exist in the folder.
+Writes bc_losses.png, bc_ppo_curves.png, go1_curves.png, go1_gait.png (foot contacts and speed)
+and go1_policy.gif (the first 6 s) when the corresponding inputs exist in the folder.
 """
 
 from __future__ import annotations
@@ -65,21 +65,29 @@ def go1(folder: Path) -> None:
         n = int(t["alive"].sum())
         dt = 0.05
         contact = t["foot_contact"][:n].astype(bool)
-        fig, ax = plt.subplots(figsize=(8, 2.6))
+        fig, ax = plt.subplots(2, 1, figsize=(8, 5), gridspec_kw={"height_ratios": [1, 1.2]})
         t_max = min(n, 80)  # first 4 s
         for i, leg in enumerate(["FR", "FL", "RR", "RL"]):
             on = np.nonzero(contact[:t_max, i])[0]
-            ax.broken_barh([(k * dt, dt) for k in on], (i - 0.4, 0.8),
-                           color="tab:red" if leg in ("FR", "RL") else "tab:blue")
-        ax.set_yticks(range(4), ["FR", "FL", "RR", "RL"]); ax.set_xlabel("time [s]")
-        ax.set_title("foot contact (diagonal pairs FR+RL red, FL+RR blue)")
+            ax[0].broken_barh([(k * dt, dt) for k in on], (i - 0.4, 0.8),
+                              color="tab:red" if leg in ("FR", "RL") else "tab:blue")
+        ax[0].set_yticks(range(4), ["FR", "FL", "RR", "RL"]); ax[0].set_xlabel("time [s]")
+        ax[0].set_title("foot contact (diagonal pairs FR+RL red, FL+RR blue)")
+        v = t["forward_velocity"][:n]
+        ax[1].plot(np.arange(n) * dt, v, lw=0.8, label="forward velocity (per 50 ms step)")
+        w = 20   # 1 s = one gait cycle
+        if n >= w:
+            ax[1].plot((np.arange(n - w + 1) + w / 2) * dt, np.convolve(v, np.ones(w) / w, "valid"),
+                       lw=2, label="1 s moving mean")
+        ax[1].axhspan(0.35, 0.45, color="tab:green", alpha=0.2, label="target 0.4 +- 0.05 m/s")
+        ax[1].set_xlabel("time [s]"); ax[1].set_ylabel("vx [m/s]"); ax[1].grid(alpha=.3)
+        ax[1].legend(fontsize=8, loc="lower right")
         fig.tight_layout(); fig.savefig(folder / "go1_gait.png", dpi=110); plt.close(fig)
         sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
         from walkerjax import make_env
         from walkerjax.viz import render_video
-        qpos = np.concatenate([t["qpos0"][None], t["qpos"][:n]])
-        render_video(make_env("go1"), qpos, folder / "go1_policy.gif", dt=dt)
-
+        render_video(make_env("go1"), t["qpos"][:min(n, 120)], folder / "go1_policy.gif",
+                     fps=20, width=360, height=240, dt=dt)   # the first 6 s
 
 if __name__ == "__main__":
     folder = Path(sys.argv[1] if len(sys.argv) > 1 else "examples/results")
