@@ -25,7 +25,7 @@ import numpy as np
 
 import walkerjax as wj
 from walkerjax.evaluation import evaluate
-from walkerjax.reporting import run_info
+from walkerjax.reporting import moving_mean, run_info
 from walkerjax.training import Program
 
 
@@ -36,14 +36,7 @@ def walk(policy, episodes):
 
 def steps_to(curve_steps, curve_dist, threshold, window=10):
     """First env-step count at which the moving mean of the distance curve reaches ``threshold``."""
-    d = np.asarray(curve_dist, float)
-    ok = np.isfinite(d)
-    csum, cnt = np.cumsum(np.where(ok, d, 0.0)), np.cumsum(ok)
-    def windowed(a):                      # sum over the last `window` iterations
-        return a - np.concatenate([np.zeros(window), a[:-window]])[: len(a)]
-    n = windowed(cnt)
-    mean = np.where(n > 0, windowed(csum) / np.maximum(n, 1), -np.inf)
-    hit = np.nonzero(mean >= threshold)[0]
+    hit = np.nonzero(np.nan_to_num(moving_mean(curve_dist, window), nan=-np.inf) >= threshold)[0]
     return int(curve_steps[hit[0]]) if hit.size else None
 
 

@@ -17,9 +17,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
+from walkerjax.reporting import moving_mean  # noqa: E402
 
-def _mean_std(curves, prefix, key, seeds):
-    ys = np.stack([curves[f"{prefix}_seed{s}_{key}"] for s in seeds])
+
+def _mean_std(curves, prefix, key, seeds, window=1):
+    """Mean and std over seeds of a per-iteration curve, each seed's first smoothed over ``window``."""
+    ys = np.stack([moving_mean(curves[f"{prefix}_seed{s}_{key}"], window) for s in seeds])
     return np.nanmean(ys, 0), np.nanstd(ys, 0)
 
 
@@ -38,12 +42,14 @@ def bc_ppo(folder: Path) -> None:
     fig, ax = plt.subplots(figsize=(6.5, 4))
     for name in rep["ppo"]:
         x = curves[f"{name}_seed{seeds[0]}_env_steps"]
-        m, s = _mean_std(curves, name, "distance", seeds)
+        m, s = _mean_std(curves, name, "distance", seeds, window=20)
         label = name.replace("bc_seeded_decay", "BC-seeded PPO, beta decay ").replace("scratch", "scratch PPO")
         ax.plot(x, m, label=f"{label} ({len(seeds)} seeds)")
         ax.fill_between(x, m - s, m + s, alpha=0.25)
     ax.axhline(rep["expert"]["mean_distance"], color="k", ls="--", label="FSM expert")
-    ax.set_xlabel("env steps"); ax.set_ylabel("distance per episode [m]"); ax.grid(alpha=.3)
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("distance per episode [m]\n(20-iteration moving mean, ± std over seeds)")
+    ax.grid(alpha=.3)
     ax.legend(); fig.tight_layout(); fig.savefig(folder / "bc_ppo_curves.png", dpi=110); plt.close(fig)
 
 
@@ -83,7 +89,6 @@ def go1(folder: Path) -> None:
         ax[1].set_xlabel("time [s]"); ax[1].set_ylabel("vx [m/s]"); ax[1].grid(alpha=.3)
         ax[1].legend(fontsize=8, loc="lower right")
         fig.tight_layout(); fig.savefig(folder / "go1_gait.png", dpi=110); plt.close(fig)
-        sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
         from walkerjax import make_env
         from walkerjax.viz import render_video
         render_video(make_env("go1"), t["qpos"][:min(n, 120)], folder / "go1_policy.gif",

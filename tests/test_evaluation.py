@@ -186,3 +186,18 @@ def test_pytree_policy_reuses_compiled_program():
     np.testing.assert_allclose(t1["x_position"][-1], 2.0)
     np.testing.assert_allclose(t2["x_position"][-1], 3.0)
     np.testing.assert_allclose(t2["alive"].sum(0), 3)
+
+
+def test_moving_mean_matches_a_loop_and_skips_nan():
+    from walkerjax.reporting import moving_mean
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=40)
+    x[[0, 1, 7, 8, 9, 10, 11, 30]] = np.nan
+    for w in (1, 3, 5):
+        ref = []
+        for i in range(len(x)):
+            s = x[max(0, i - w + 1): i + 1]
+            s = s[np.isfinite(s)]
+            ref.append(s.mean() if s.size else np.nan)
+        np.testing.assert_allclose(moving_mean(x, w), ref, rtol=1e-12, atol=1e-12)
+    assert np.isnan(moving_mean(x, 3)[11])

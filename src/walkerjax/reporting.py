@@ -58,3 +58,22 @@ def write_metrics_csv(path: Path, metrics: dict) -> None:
         w.writerow(["iteration"] + keys)
         for i in range(n):
             w.writerow([i + 1] + [float(metrics[k][i]) for k in keys])
+
+
+def moving_mean(x, window: int) -> np.ndarray:
+    """Trailing mean over the last ``window`` finite entries' slots of a per-iteration curve.
+
+    Entry ``i`` averages the finite values among ``x[i - window + 1 : i + 1]`` (NaN marks an
+    iteration with no completed episode) and is NaN when that slice has none.
+    """
+    if window < 1:
+        raise ValueError(f"window must be >= 1, got {window}")
+    x = np.asarray(x, float)
+    ok = np.isfinite(x)
+
+    def windowed(a):
+        c = np.concatenate([[0.0], np.cumsum(a)])
+        return c[1:] - c[np.maximum(np.arange(1, len(a) + 1) - window, 0)]
+
+    n = windowed(ok.astype(float))
+    return np.where(n > 0, windowed(np.where(ok, x, 0.0)) / np.maximum(n, 1), np.nan)
