@@ -38,9 +38,9 @@ def bc_ppo(folder: Path) -> None:
         for a, t in zip(ax, ("training loss", "held-out loss")):
             a.set_xlabel("epoch"); a.set_ylabel(t); a.set_yscale("log"); a.legend(); a.grid(alpha=.3)
         fig.tight_layout(); fig.savefig(folder / "bc_losses.png", dpi=110); plt.close(fig)
-    seeds = rep["args"]["seeds"]
     fig, ax = plt.subplots(figsize=(6.5, 4))
-    for name in rep["ppo"]:
+    for name, v in rep["ppo"].items():
+        seeds = [r["seed"] for r in v["runs"]]
         x = curves[f"{name}_seed{seeds[0]}_env_steps"]
         m, s = _mean_std(curves, name, "distance", seeds, window=20)
         label = name.replace("bc_seeded_decay", "BC-seeded PPO, beta decay ").replace("scratch", "scratch PPO")
@@ -56,12 +56,13 @@ def bc_ppo(folder: Path) -> None:
 def go1(folder: Path) -> None:
     rep = json.loads((folder / "go1.json").read_text())
     curves = dict(np.load(folder / "go1_curves.npz"))
-    seeds = rep["args"]["seeds"]
     fig, ax = plt.subplots(figsize=(6.5, 4))
-    for name in rep["variants"]:
+    for name, v in rep["variants"].items():
+        seeds = [r["seed"] for r in v["runs"]]
         x = curves[f"{name}_seed{seeds[0]}_env_steps"]
         m, s = _mean_std(curves, name, "episode_return", seeds)
-        ax.plot(x, m, label=name.replace("_", " + ").replace("+ scratch", "from scratch"))
+        label = name.upper().replace("_", " + ").replace("+ SCRATCH", "from scratch").replace("PRIOR", "prior")
+        ax.plot(x, m, label=f"{label} ({len(seeds)} seeds)")
         ax.fill_between(x, m - s, m + s, alpha=0.25)
     ax.set_xlabel("env steps"); ax.set_ylabel("episode return"); ax.grid(alpha=.3); ax.legend()
     fig.tight_layout(); fig.savefig(folder / "go1_curves.png", dpi=110); plt.close(fig)
