@@ -8,7 +8,7 @@
    weight's decay length): distance per episode vs env steps, env steps to reach distance
    thresholds, and the final policies' walking compared with the FSM expert.
 
-    python examples/passive_walker_bc_ppo.py --total-steps 5000000 --num-envs 128 --beta-decays 0.5 1.0
+    python examples/passive_walker_bc_ppo.py --total-steps 4000000 --num-envs 256 --beta-decays 0.5 1.0 --skip-bc-losses
 Writes bc_ppo.json and bc_ppo_curves.npz under $OUT (default examples/results/); plot them with
 examples/plot_results.py.
 """
