@@ -18,7 +18,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
-from walkerjax.reporting import moving_mean  # noqa: E402
+from walkerjax.reporting import moving_mean
 
 
 def _mean_std(curves, prefix, key, seeds, window=1):
@@ -53,6 +53,10 @@ def bc_ppo(folder: Path) -> None:
     ax.legend(); fig.tight_layout(); fig.savefig(folder / "bc_ppo_curves.png", dpi=110); plt.close(fig)
 
 
+GO1_LABELS = {"trpo_prior": "TRPO + prior", "trpo_scratch": "TRPO from scratch",
+              "ppo_prior": "PPO + prior"}
+
+
 def go1(folder: Path) -> None:
     rep = json.loads((folder / "go1.json").read_text())
     curves = dict(np.load(folder / "go1_curves.npz"))
@@ -61,8 +65,7 @@ def go1(folder: Path) -> None:
         seeds = [r["seed"] for r in v["runs"]]
         x = curves[f"{name}_seed{seeds[0]}_env_steps"]
         m, s = _mean_std(curves, name, "episode_return", seeds)
-        label = name.upper().replace("_", " + ").replace("+ SCRATCH", "from scratch").replace("PRIOR", "prior")
-        ax.plot(x, m, label=f"{label} ({len(seeds)} seeds)")
+        ax.plot(x, m, label=f"{GO1_LABELS.get(name, name)} ({len(seeds)} seeds)")
         ax.fill_between(x, m - s, m + s, alpha=0.25)
     ax.set_xlabel("env steps"); ax.set_ylabel("episode return"); ax.grid(alpha=.3); ax.legend()
     fig.tight_layout(); fig.savefig(folder / "go1_curves.png", dpi=110); plt.close(fig)
@@ -82,10 +85,7 @@ def go1(folder: Path) -> None:
         ax[0].set_title("foot contact (diagonal pairs FR+RL red, FL+RR blue)")
         v = t["forward_velocity"][:n]
         ax[1].plot(np.arange(n) * dt, v, lw=0.8, label="forward velocity (per 50 ms step)")
-        w = 20   # 1 s = one gait cycle
-        if n >= w:
-            ax[1].plot((np.arange(n - w + 1) + w / 2) * dt, np.convolve(v, np.ones(w) / w, "valid"),
-                       lw=2, label="1 s moving mean")
+        ax[1].plot(np.arange(n) * dt, moving_mean(v, 20), lw=2, label="trailing 1 s mean (one gait cycle)")
         ax[1].axhspan(0.35, 0.45, color="tab:green", alpha=0.2, label="target 0.4 +- 0.05 m/s")
         ax[1].set_xlabel("time [s]"); ax[1].set_ylabel("vx [m/s]"); ax[1].grid(alpha=.3)
         ax[1].legend(fontsize=8, loc="lower right")
@@ -94,6 +94,7 @@ def go1(folder: Path) -> None:
         from walkerjax.viz import render_video
         render_video(make_env("go1"), t["qpos"][:min(n, 120)], folder / "go1_policy.gif",
                      fps=20, width=360, height=240, dt=dt)   # the first 6 s
+
 
 if __name__ == "__main__":
     folder = Path(sys.argv[1] if len(sys.argv) > 1 else "examples/results")

@@ -61,7 +61,7 @@ def write_metrics_csv(path: Path, metrics: dict) -> None:
 
 
 def moving_mean(x, window: int) -> np.ndarray:
-    """Trailing mean over the last ``window`` finite entries' slots of a per-iteration curve.
+    """Trailing NaN-aware mean of a per-iteration curve over ``window`` iterations.
 
     Entry ``i`` averages the finite values among ``x[i - window + 1 : i + 1]`` (NaN marks an
     iteration with no completed episode) and is NaN when that slice has none.
