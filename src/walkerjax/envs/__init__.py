@@ -8,12 +8,15 @@ from typing import Callable
 from walkerjax.envs.base import BACKENDS, Env, MjxEnv, State
 from walkerjax.envs.wrappers import AutoResetWrapper, EpisodeWrapper, VmapWrapper, Wrapper
 
-# name -> (constructor, default episode length in seconds)
-_REGISTRY: dict[str, tuple[Callable[..., MjxEnv], float]] = {}
+# name -> (constructor, default episode length in seconds, default constructor options)
+_REGISTRY: dict[str, tuple[Callable[..., MjxEnv], float, dict]] = {}
 
 
-def register(name: str, ctor: Callable[..., MjxEnv], episode_seconds: float) -> None:
-    _REGISTRY[name] = (ctor, episode_seconds)
+def register(name: str, ctor: Callable[..., MjxEnv], episode_seconds: float,
+             defaults: dict | None = None) -> None:
+    """Registers env ``name``: ``make_env(name, **overrides)`` builds ``ctor(**defaults, **overrides)``
+    with an episode limit of ``episode_seconds`` (unless the call gives its own)."""
+    _REGISTRY[name] = (ctor, episode_seconds, dict(defaults or {}))
 
 
 def available() -> list[str]:
@@ -34,12 +37,12 @@ def make_env(name: str, *, episode_seconds: float | None = None, auto_reset: boo
     """
     if name not in _REGISTRY:
         raise ValueError(f"unknown env {name!r}; available envs: {', '.join(available())}")
-    ctor, default_seconds = _REGISTRY[name]
+    ctor, default_seconds, defaults = _REGISTRY[name]
     allowed = set(inspect.signature(ctor).parameters)
     unknown = sorted(set(overrides) - allowed)
     if unknown:
         raise ValueError(f"unknown option(s) {unknown} for env {name!r}; allowed: {sorted(allowed)}")
-    env = ctor(**overrides)
+    env = ctor(**{**defaults, **overrides})
     seconds = default_seconds if episode_seconds is None else episode_seconds
     if seconds <= 0:
         raise ValueError(f"episode_seconds must be > 0, got {seconds}")
@@ -52,6 +55,10 @@ def _register_builtin() -> None:
     register("passive_walker", PassiveWalker, 10.0)
     from walkerjax.envs.go1 import Go1
     register("go1", Go1, 50.0)
+    from walkerjax.envs.bipedal_walker import EPISODE_STEPS, FPS, BipedalWalker
+    register("bipedal_walker", BipedalWalker, EPISODE_STEPS[False] / FPS)
+    register("bipedal_walker_hardcore", BipedalWalker, EPISODE_STEPS[True] / FPS,
+             defaults={"hardcore": True})
 
 
 _register_builtin()

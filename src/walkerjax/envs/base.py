@@ -96,8 +96,9 @@ class MjxEnv(Env):
             self.mjx_model = self.mjx_model.tree_replace({"opt._impl.warn_overflow": 0})
 
     # --- physics -----------------------------------------------------------------------------
-    def make_data(self, qpos: jax.Array, qvel: jax.Array) -> Any:
-        """Fresh MJX data at (qpos, qvel) with derived quantities computed (``mjx.forward``)."""
+    def make_data(self, qpos: jax.Array, qvel: jax.Array, forward: bool = True) -> Any:
+        """Fresh MJX data at (qpos, qvel); with ``forward`` its derived quantities are computed
+        (``mjx.forward``), else they are left for the next ``mjx.step`` to compute."""
         if self.backend == "warp":
             kw = {}
             if self._naconmax_per_env is not None:
@@ -108,16 +109,22 @@ class MjxEnv(Env):
         else:
             data = mjx.make_data(self.mjx_model)
         data = data.replace(qpos=qpos, qvel=qvel, ctrl=jnp.zeros(self.mj_model.nu))
-        return mjx.forward(self.mjx_model, data)
+        return mjx.forward(self.mjx_model, data) if forward else data
 
-    def physics_step(self, data: Any, ctrl: jax.Array,
+    def physics_step(self, data: Any, ctrl: jax.Array | Callable[[Any], jax.Array],
                      on_substep: Callable[[Any, Any], Any] | None = None, carry: Any = None):
-        """Run ``n_substeps`` physics steps with ``ctrl`` held; ``on_substep(data, carry) -> carry``
-        is evaluated after every physics step (e.g. to track an event-driven controller's state)."""
-        data = data.replace(ctrl=ctrl)
+        """Run ``n_substeps`` physics steps; ``ctrl`` is held, or, when it is a callable
+        ``data -> ctrl``, evaluated before every physics step (a servo closing a loop on the
+        current velocities). ``on_substep(data, carry) -> carry`` is evaluated after every physics
+        step (e.g. to track an event-driven controller's state)."""
+        ctrl_fn = ctrl if callable(ctrl) else None
+        if ctrl_fn is None:
+            data = data.replace(ctrl=ctrl)
 
         def body(c, _):
             d, cc = c
+            if ctrl_fn is not None:
+                d = d.replace(ctrl=ctrl_fn(d))
             d = mjx.step(self.mjx_model, d)
             if on_substep is not None:
                 cc = on_substep(d, cc)

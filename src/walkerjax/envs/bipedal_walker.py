@@ -1,0 +1,379 @@
+"""Gymnasium's BipedalWalker-v3 and BipedalWalkerHardcore-v3, re-created on MuJoCo MJX.
+
+The interface is Gymnasium's to the letter: the 24-D observation with its scalings and order, the
+4-D action driving Box2D-style motors, the reward (shaping difference, torque cost, -100 on a
+fall), termination and the 1600 / 2000-step limits; the physics is MuJoCo's.
+
+Model (built in :func:`mjcf`): a planar walker (slide x, slide z, pitch hinge at the hull's body
+origin) with Box2D's bodies: the hull polygon (density 5: 5.422 kg, 2.002 kg m^2), upper legs
+0.267 x 1.133 m (0.302 kg) and lower legs 0.213 x 1.133 m (0.242 kg), mass properties computed from
+the polygons as Box2D does; hips (-0.8, 1.1) and knees (-1.6, -0.1) rad; gravity -10; the robot
+never collides with itself. Leg-ground friction is Box2D's mix sqrt(0.2 * 2.5) = 0.707. The hull
+has no collision geometry: in Box2D any hull contact ends the episode in that step, so a hull
+within Box2D's 0.02 m contact distance of the terrain is detected geometrically instead.
+Leg contacts go through the slot pairs of :mod:`walkerjax.envs.bipedal_contacts`.
+
+Motors: Box2D drives each joint toward ``speed * sign(a)`` (4 rad/s hips, 6 rad/s knees) with a
+torque cap of ``80 |a|``. Here, at every physics substep, ``tau = clip(k (speed sign(a) - qdot),
+-80 |a|, 80 |a|)`` with ``k`` set from each joint's effective inertia at the reset pose so the
+servo closes the speed gap within about two substeps (Box2D's velocity constraint closes it in
+one 20 ms step) while staying well inside the explicit-integration stability limit.
+
+Physics: 50 Hz env steps, ``substeps`` (default 4) MuJoCo steps of 5 ms each. 5 ms keeps the
+contacts' default time constant (0.02 s) above MuJoCo's 2 dt safety limit and resolves the
+servo; Newton with few iterations converges on the few active contacts (see the tests).
+
+Terrain: generated in JAX at every reset (:mod:`walkerjax.envs.bipedal_terrain`), carried in
+``info["terrain"]``; the lidar is computed analytically against it (10 world-frame rays from the
+hull origin, closest hit, fraction of 160/30 m).
+
+Reset: Gymnasium places the legs with violated hip joints and lets the first Box2D step resolve
+them. Here the walker starts from that resolved pose (the joint angles Box2D reaches after its
+first step, measured on Gymnasium 1.x), standing on the start pad at the contact distance, with
+Gymnasium's random initial push ``U(-5, 5) N`` for one step given as the initial hull velocity.
+"""
+
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from walkerjax.envs import bipedal_contacts as contacts
+from walkerjax.envs import bipedal_terrain as bt
+from walkerjax.envs.base import MjxEnv, State
+from walkerjax.experts import bipedal_heuristic as heur
+
+SCALE = bt.SCALE
+FPS = 50
+MOTORS_TORQUE = 80.0
+SPEED_HIP, SPEED_KNEE = 4.0, 6.0
+INITIAL_RANDOM = 5.0
+HULL_POLY = np.array([(-30, 9), (6, 9), (34, 1), (34, -8), (-30, -8)], np.float64) / SCALE
+LEG_DOWN = -8 / SCALE
+LEG_W, LEG_H = 8 / SCALE, 34 / SCALE
+LOWER_W = 0.8 * LEG_W
+HULL_DENSITY, LEG_DENSITY = 5.0, 1.0
+LEG_FRICTION = math.sqrt(0.2 * 2.5)      # Box2D mixes friction as sqrt(f1 f2)
+HIP_RANGE, KNEE_RANGE = (-0.8, 1.1), (-1.6, -0.1)
+CONTACT_DISTANCE = 2 * contacts.SKIN      # Box2D: polygon radius + edge radius
+FINISH_X = (bt.TERRAIN_LENGTH - bt.TERRAIN_GRASS) * bt.TERRAIN_STEP
+INIT_X = bt.TERRAIN_STEP * bt.TERRAIN_STARTPAD / 2
+# Box2D's joint angles [hip0, knee0, hip1, knee1] after Gymnasium's reset step (seed-independent
+# up to the small initial push; benchmarks/results/gymnasium_bipedal_reference.json).
+RESET_JOINTS = (0.4352, -0.8849, 0.3380, -0.8834)
+SPEEDS = np.array([SPEED_HIP, SPEED_KNEE, SPEED_HIP, SPEED_KNEE], np.float32)
+EPISODE_STEPS = {False: 1600, True: 2000}
+_SERVO_SUBSTEPS = 2.0       # servo time constant in substeps
+
+
+def polygon_mass(vertices: np.ndarray, density: float) -> tuple[float, np.ndarray, float]:
+    """Mass, centroid and rotational inertia about the centroid of a convex polygon (Box2D's
+    ``ComputeMass``, without the skin)."""
+    x, y = vertices[:, 0], vertices[:, 1]
+    if np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y) < 0:     # clockwise: make it CCW
+        x, y = x[::-1], y[::-1]
+    xn, yn = np.roll(x, -1), np.roll(y, -1)
+    cross = x * yn - xn * y
+    area = cross.sum() / 2
+    c = np.array([((x + xn) * cross).sum(), ((y + yn) * cross).sum()]) / (6 * area)
+    i_origin = (cross * (x * x + x * xn + xn * xn + y * y + y * yn + yn * yn)).sum() / 12
+    mass = density * area
+    return mass, c, density * i_origin - mass * (c @ c)
+
+
+def _box(hw: float, hh: float) -> np.ndarray:
+    return np.array([(-hw, -hh), (hw, -hh), (hw, hh), (-hw, hh)])
+
+
+# Collision features of each leg in its body frame (origin at the joint, the box hanging below):
+# corners carry spheres, edges capsules. The upper leg's top corners and edge sit at the hip,
+# inside the hull's outline, where the hull touches first; the lower leg's top edge is covered by
+# the upper leg's bottom.
+def _leg_features(hw: float, upper: bool):
+    top, bottom = 0.0, -LEG_H
+    corners = [(-hw, bottom), (hw, bottom)] + ([] if upper else [(-hw, top), (hw, top)])
+    edges = [((-hw, top), (-hw, bottom)), ((hw, top), (hw, bottom)), ((-hw, bottom), (hw, bottom))]
+    return corners, edges
+
+
+_FEATURES = [_leg_features(LEG_W / 2, True), _leg_features(LOWER_W / 2, False)] * 2
+LEG_BODIES = ("upper0", "lower0", "upper1", "lower1")
+
+
+def mjcf(timestep: float, iterations: int, ls_iterations: int) -> str:
+    """The walker's MJCF: bodies, joints, motors, visual geoms, collision primitives and slots."""
+    hull_m, hull_c, hull_i = polygon_mass(HULL_POLY, HULL_DENSITY)
+
+    def inertial(m, c, i):
+        return (f'<inertial pos="{c[0]:.6f} 0 {c[1]:.6f}" mass="{m:.6f}" '
+                f'diaginertia="{0.6 * i:.6f} {i:.6f} {0.6 * i:.6f}"/>')
+
+    def leg_body(k, hw, upper, pos_z):
+        m, _, i = polygon_mass(_box(hw, LEG_H / 2), LEG_DENSITY)
+        corners, edges = _FEATURES[k]
+        joint, rng = ("hip", HIP_RANGE) if upper else ("knee", KNEE_RANGE)
+        side = k // 2
+        rgba = f"{(153 - (2 * side - 1) * 25) / 255:.3f} {(76 - (2 * side - 1) * 25) / 255:.3f} " \
+               f"{(127 - (2 * side - 1) * 25) / 255:.3f} 1"
+        geoms = [f'<geom name="{LEG_BODIES[k]}_box" type="box" size="{hw:.6f} 0.05 {LEG_H / 2:.6f}" '
+                 f'pos="0 0 {-LEG_H / 2:.6f}" rgba="{rgba}" group="1"/>']
+        geoms += [f'<geom name="{LEG_BODIES[k]}_c{j}" type="sphere" size="{contacts.SKIN}" '
+                  f'pos="{cx:.6f} 0 {cz:.6f}" group="3"/>' for j, (cx, cz) in enumerate(corners)]
+        geoms += [f'<geom name="{LEG_BODIES[k]}_e{j}" type="capsule" size="{contacts.SKIN}" '
+                  f'fromto="{a[0]:.6f} 0 {a[1]:.6f} {b[0]:.6f} 0 {b[1]:.6f}" group="3"/>'
+                  for j, (a, b) in enumerate(edges)]
+        return (f'<body name="{LEG_BODIES[k]}" pos="0 0 {pos_z:.6f}">'
+                f'<joint name="{joint}{side}" type="hinge" axis="0 -1 0" range="{rng[0]} {rng[1]}"/>'
+                f'{inertial(m, (0.0, -LEG_H / 2), i)}{"".join(geoms)}')
+
+    legs = "".join(leg_body(2 * s, LEG_W / 2, True, LEG_DOWN) + leg_body(2 * s + 1, LOWER_W / 2,
+                   False, -LEG_H) + "</body></body>" for s in range(2))
+    hull_vertices = " ".join(f"{x:.6f} {y} {z:.6f}" for x, z in HULL_POLY for y in (-0.05, 0.05))
+    slots, pairs = [], []
+    corner_id = edge_id = 0
+    for k, (corners, edges) in enumerate(_FEATURES):
+        for j in range(len(corners)):
+            for p in range(contacts.PLANES_PER_CORNER):
+                slots.append(f'<body name="plane{corner_id}_{p}" mocap="true" pos="0 0 {contacts.PARK_Z}">'
+                             f'<geom name="plane{corner_id}_{p}" type="plane" size="1 1 0.1" rgba="0 0 0 0" group="4"/></body>')
+                pairs.append(f'<pair geom1="{LEG_BODIES[k]}_c{j}" geom2="plane{corner_id}_{p}"/>')
+            corner_id += 1
+        for j in range(len(edges)):
+            slots.append(f'<body name="vertex{edge_id}" mocap="true" pos="0 0 {contacts.PARK_Z}">'
+                         f'<geom name="vertex{edge_id}" type="sphere" size="{contacts.SKIN}" rgba="0 0 0 0" group="4"/></body>')
+            pairs.append(f'<pair geom1="{LEG_BODIES[k]}_e{j}" geom2="vertex{edge_id}"/>')
+            edge_id += 1
+    motors = "".join(f'<motor name="{j}" joint="{j}" ctrllimited="false"/>'
+                     for j in ("hip0", "knee0", "hip1", "knee1"))
+    return f"""<mujoco model="bipedal_walker">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="{timestep}" gravity="0 0 -10" iterations="{iterations}" ls_iterations="{ls_iterations}"/>
+  <visual><global offwidth="640" offheight="480"/></visual>
+  <asset><mesh name="hull" vertex="{hull_vertices}"/></asset>
+  <default>
+    <geom contype="0" conaffinity="0" condim="3" mass="0"/>
+    <pair friction="{LEG_FRICTION:.6f} {LEG_FRICTION:.6f} 0.005 0.0001 0.0001"/>
+  </default>
+  <worldbody>
+    <light pos="0 -5 8" dir="0 1 -1" directional="true"/>
+    <body name="hull">
+      <joint name="slide_x" type="slide" axis="1 0 0"/>
+      <joint name="slide_z" type="slide" axis="0 0 1"/>
+      <joint name="pitch" type="hinge" axis="0 -1 0"/>
+      {inertial(hull_m, hull_c, hull_i)}
+      <geom name="hull" type="mesh" mesh="hull" rgba="0.498 0.2 0.898 1" group="1"/>
+      {legs}
+    </body>
+    {"".join(slots)}
+  </worldbody>
+  <contact>{"".join(pairs)}</contact>
+  <actuator>{motors}</actuator>
+</mujoco>"""
+
+
+class BipedalWalker(MjxEnv):
+    """BipedalWalker (``hardcore=False``) or BipedalWalkerHardcore; see the module docstring."""
+
+    observation_size = 24
+    action_size = 4
+
+    def __init__(self, hardcore: bool = False, substeps: int = 4, iterations: int = 4,
+                 ls_iterations: int = 8, backend: str = "jax", warp_worlds: int = 1024):
+        if not isinstance(hardcore, (bool, np.bool_)):
+            raise ValueError(f"hardcore must be True or False, got {hardcore!r}")
+        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or not 1 <= substeps <= 40:
+            raise ValueError(f"substeps={substeps!r} must be an integer in 1..40 (physics steps per 20 ms)")
+        if iterations < 1 or ls_iterations < 1:
+            raise ValueError("iterations and ls_iterations must be >= 1")
+        timestep = 1.0 / FPS / substeps
+        model = mujoco.MjModel.from_xml_string(mjcf(timestep, iterations, ls_iterations))
+        n_pairs = model.npair
+        super().__init__(model, n_substeps=int(substeps), backend=backend,
+                         naconmax_per_env=n_pairs, njmax=4 * n_pairs + 8, warp_worlds=warp_worlds)
+        self.hardcore = bool(hardcore)
+        self.n_corners = sum(len(c) for c, _ in _FEATURES)
+        self.n_edges = sum(len(e) for _, e in _FEATURES)
+        self._plane_mocap = np.array([model.body(f"plane{i}_{p}").mocapid[0]
+                                      for i in range(self.n_corners)
+                                      for p in range(contacts.PLANES_PER_CORNER)])
+        self._vertex_mocap = np.array([model.body(f"vertex{i}").mocapid[0] for i in range(self.n_edges)])
+        self._qpos0 = jnp.asarray(self._reset_qpos(model), jnp.float32)
+        self._servo_gain = jnp.asarray(self._servo_gains(model, self._qpos0), jnp.float32)
+        self._hull_com = jnp.asarray(polygon_mass(HULL_POLY, HULL_DENSITY)[1], jnp.float32)
+        self._total_mass = float(model.body_subtreemass[model.body("hull").id])
+
+    @property
+    def episode_steps(self) -> int:
+        """Gymnasium's time limit for this variant (1600 normal, 2000 hardcore)."""
+        return EPISODE_STEPS[self.hardcore]
+
+    # --- model-derived constants ---------------------------------------------------------------
+    @staticmethod
+    def _reset_qpos(model) -> np.ndarray:
+        """Box2D's post-reset joint angles, the feet at the contact distance above the start pad."""
+        qpos = np.array([INIT_X, 0.0, 0.0, *RESET_JOINTS])
+        feet = np.asarray(leg_polygons(jnp.asarray(qpos, jnp.float32)))[[1, 3]]
+        lowest = float(feet[..., 1].min())
+        qpos[1] = bt.TERRAIN_HEIGHT + CONTACT_DISTANCE - lowest
+        return qpos
+
+    def _servo_gains(self, model, qpos) -> np.ndarray:
+        data = mujoco.MjData(model)
+        data.qpos[:] = np.asarray(qpos)
+        mujoco.mj_forward(model, data)
+        m = np.zeros((model.nv, model.nv))
+        mujoco.mj_fullM(model, data, m)
+        inertia = 1.0 / np.diag(np.linalg.inv(m))[3:]
+        return inertia / (_SERVO_SUBSTEPS * model.opt.timestep)
+
+    # --- API -----------------------------------------------------------------------------------
+    def reset(self, key: jax.Array) -> State:
+        k_terrain, k_push = jax.random.split(key)
+        terrain = bt.generate(k_terrain, self.hardcore)
+        push = jax.random.uniform(k_push, (), minval=-INITIAL_RANDOM, maxval=INITIAL_RANDOM)
+        qvel = jnp.zeros(self.mj_model.nv).at[0].set(push / FPS / self._total_mass)
+        data = self._data_at(self._qpos0, qvel, terrain)
+        obs, touched = self._observe(data, terrain)
+        zero = jnp.zeros(())
+        info = {"terrain": terrain, "shaping": self._shaping(data.qpos),
+                "heuristic": heur.initial_state()}
+        metrics = {"x_position": data.qpos[0], "forward_velocity": zero}
+        return State(pipeline_state=data, obs=obs, reward=zero, done=zero, metrics=metrics,
+                     info=info)
+
+    def step(self, state: State, action: jax.Array) -> State:
+        if action.shape != (self.action_size,):
+            raise ValueError(f"bipedal_walker expects an action of shape ({self.action_size},) per "
+                             f"env, got {action.shape}; batch envs with jax.vmap or VmapWrapper")
+        action = eqx.error_if(action, ~jnp.all(jnp.isfinite(action)),
+                              "bipedal_walker: the action has NaN or inf entries")
+        terrain = state.info["terrain"]
+        data0 = self._with_slots(state.pipeline_state, terrain)
+        data, _ = self.physics_step(data0, lambda d: self.motor_torques(d.qvel[3:], action))
+        obs, hull_touch = self._observe(data, terrain)
+        shaping = self._shaping(data.qpos)
+        x = data.qpos[0]
+        a = jnp.clip(jnp.abs(action), 0.0, 1.0)
+        reward = shaping - state.info["shaping"] - 0.00035 * MOTORS_TORQUE * jnp.sum(a)
+        fell = hull_touch | (x < 0)
+        reward = jnp.where(fell, -100.0, reward)
+        done = (fell | (x > FINISH_X)).astype(jnp.float32)
+        _, hstate = heur.heuristic(state.info["heuristic"], state.obs)
+        info = dict(state.info, shaping=shaping, heuristic=hstate)
+        metrics = {"x_position": x, "forward_velocity": (x - data0.qpos[0]) * FPS}
+        return state.replace(pipeline_state=data, obs=obs, reward=reward, done=done,
+                             metrics=metrics, info=info)
+
+    def expert_action(self, state: State) -> jax.Array:
+        """Gymnasium's heuristic controller's action at this state."""
+        return heur.heuristic(state.info["heuristic"], state.obs)[0]
+
+    # --- physics pieces ------------------------------------------------------------------------
+    def motor_torques(self, joint_vel: jax.Array, action: jax.Array) -> jax.Array:
+        """Box2D's motor as a capped speed servo: torque toward ``speed * sign(a)``, |tau| <= 80 |a|."""
+        cap = MOTORS_TORQUE * jnp.clip(jnp.abs(action), 0.0, 1.0)
+        target = SPEEDS * jnp.sign(action)
+        return jnp.clip(self._servo_gain * (target - joint_vel), -cap, cap)
+
+    def _data_at(self, qpos, qvel, terrain):
+        # Everything the env reads is computed from qpos / qvel here; mjx.step derives the rest.
+        return self._with_slots(self.make_data(qpos, qvel, forward=False), terrain)
+
+    def _with_slots(self, data, terrain):
+        polys = leg_polygons(data.qpos)
+        corners = jnp.concatenate([_body_points(polys, k, c) for k, (c, _) in enumerate(_FEATURES)])
+        edges = jnp.concatenate([_body_edges(polys, k, e) for k, (_, e) in enumerate(_FEATURES)])
+        slots = contacts.place(terrain, corners, edges)
+        planes = slots.plane_pos.reshape(-1, 2)
+        normals = slots.plane_normal.reshape(-1, 2)
+        # A plane's normal is its local z axis: rotate z about y by phi, n = (sin phi, cos phi).
+        phi = jnp.arctan2(normals[:, 0], normals[:, 1])
+        zeros = jnp.zeros_like(phi)
+        quat = jnp.stack([jnp.cos(phi / 2), zeros, jnp.sin(phi / 2), zeros], -1)
+        mpos = data.mocap_pos.at[self._plane_mocap].set(_xz_to_3d(planes))
+        mpos = mpos.at[self._vertex_mocap].set(_xz_to_3d(slots.vertex_pos))
+        mquat = data.mocap_quat.at[self._plane_mocap].set(quat)
+        return data.replace(mocap_pos=mpos, mocap_quat=mquat)
+
+    def _observe(self, data, terrain):
+        """(24-D observation, hull-touches-terrain flag) at ``data``'s qpos / qvel."""
+        q, v = data.qpos, data.qvel
+        polys = leg_polygons(q)
+        c, s = jnp.cos(q[2]), jnp.sin(q[2])
+        r = jnp.array([[c, -s], [s, c]]) @ self._hull_com
+        v_com = v[:2] + v[2] * jnp.array([-r[1], r[0]])
+        contact = jnp.stack([bt.touches(terrain, polys[k], CONTACT_DISTANCE) for k in (1, 3)])
+        hull = _transform(HULL_POLY.astype(np.float32), q[:2], q[2])
+        hull_touch = bt.touches(terrain, hull, CONTACT_DISTANCE)
+        joints = q[3:]
+        speeds = v[3:] / SPEEDS
+        lidar = bt.lidar(terrain, q[:2])
+        obs = jnp.concatenate([
+            jnp.stack([q[2], 2.0 * v[2] / FPS, 0.3 * v_com[0] * (600 / SCALE) / FPS,
+                       0.3 * v_com[1] * (400 / SCALE) / FPS,
+                       joints[0], speeds[0], joints[1] + 1.0, speeds[1], contact[0].astype(jnp.float32),
+                       joints[2], speeds[2], joints[3] + 1.0, speeds[3], contact[1].astype(jnp.float32)]),
+            lidar])
+        return obs.astype(jnp.float32), hull_touch
+
+    @staticmethod
+    def _shaping(qpos):
+        return 130.0 * qpos[0] / SCALE - 5.0 * jnp.abs(qpos[2])
+
+
+def _transform(local: jax.Array, origin: jax.Array, angle: jax.Array) -> jax.Array:
+    c, s = jnp.cos(angle), jnp.sin(angle)
+    rot = jnp.array([[c, -s], [s, c]])
+    return jnp.asarray(local) @ rot.T + origin
+
+
+def leg_frames(qpos: jax.Array):
+    """World (origin, angle) of each leg body [upper0, lower0, upper1, lower1] from ``qpos``
+    (planar forward kinematics: hip at the hull's (0, LEG_DOWN), knee at the upper leg's bottom)."""
+    origin, theta = qpos[:2], qpos[2]
+    frames = []
+    for side in range(2):
+        hip, knee = qpos[3 + 2 * side], qpos[4 + 2 * side]
+        hip_pos = _transform(jnp.array([[0.0, LEG_DOWN]]), origin, theta)[0]
+        a_upper = theta + hip
+        knee_pos = _transform(jnp.array([[0.0, -LEG_H]]), hip_pos, a_upper)[0]
+        frames += [(hip_pos, a_upper), (knee_pos, a_upper + knee)]
+    return frames
+
+
+def leg_polygons(qpos: jax.Array) -> jax.Array:
+    """(4, 4, 2) world corners of the leg boxes [upper0, lower0, upper1, lower1]."""
+    polys = []
+    for k, (origin, angle) in enumerate(leg_frames(qpos)):
+        hw = LEG_W / 2 if k % 2 == 0 else LOWER_W / 2
+        local = _box(hw, LEG_H / 2) + np.array([0.0, -LEG_H / 2])
+        polys.append(_transform(local.astype(np.float32), origin, angle))
+    return jnp.stack(polys)
+
+
+def _body_points(polys, k, local_points):
+    """World positions of leg ``k``'s local feature points, via the box's corner frame."""
+    if not local_points:
+        return jnp.zeros((0, 2))
+    p = polys[k]
+    # Box corners in _box order: (-hw,-hh) (hw,-hh) (hw,hh) (-hw,hh), shifted down by hh.
+    origin = 0.5 * (p[2] + p[3])                  # the joint (top centre)
+    ex = (p[2] - p[3]) / jnp.linalg.norm(p[2] - p[3])
+    ez = jnp.array([-ex[1], ex[0]])
+    pts = jnp.asarray(local_points, jnp.float32)
+    return origin + pts[:, :1] * ex + pts[:, 1:] * ez
+
+
+def _body_edges(polys, k, local_edges):
+    a = _body_points(polys, k, [e[0] for e in local_edges])
+    b = _body_points(polys, k, [e[1] for e in local_edges])
+    return jnp.stack([a, b], 1)
+
+
+def _xz_to_3d(p: jax.Array) -> jax.Array:
+    return jnp.stack([p[:, 0], jnp.zeros_like(p[:, 0]), p[:, 1]], -1)
