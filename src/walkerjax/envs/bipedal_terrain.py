@@ -33,13 +33,15 @@ costs no spacing, so take it to be a 4-slab staircase (4 boxes); all earlier one
 e.g. by 17 pits and a stump (170 + 6 = 176 <= 179). Hence MAX_BOXES = 35 + 4 = 39.
 
 Windowing. Lidar rays go right and down, within x in [x0, x0 + LIDAR_RANGE]; a ``touches`` query
-is confined to the polygon's x-extent widened by the margin. A query of x-span ``w`` needs the
-grid segments from floor(x0 / S) on, ceil(w / S) + 2 of them (taken with ``lax.dynamic_slice``),
-and the boxes from the first with ``hi_x >= x0`` (``searchsorted``). Those boxes are consecutive;
-box widths plus the gap to the next box are >= 3*S (a pit's left wall and its inner width of
->= 2*S; stumps >= 6*S, slabs 4*S, right pit walls >= 7*S), so at most ``2 + floor(w / (3*S))``
-boxes meet the span (5 for the lidar). Results equal a brute-force evaluation over everything
-(``windowed=False``), as the tests check.
+is confined to the polygon's x-extent widened by the margin. For a query of x-span ``w`` (widened
+by 1 mm each side against rounding) the segments that can meet it are at most ceil(w / S) + 1
+consecutive ones from floor(x0 / S); the window (``lax.dynamic_slice``) takes one more on each
+side, 15 for the lidar. The boxes that can meet it are consecutive from the first with
+``hi_x >= x0`` (``searchsorted``; both x columns are sorted). A box's width plus the gap to the
+next box is >= 3*S (a pit's left wall and its inner width of >= 2*S; stumps >= 6*S, slabs 4*S,
+right pit walls >= 7*S), so at most ``2 + floor(w / (3*S))`` boxes meet the span: 5 for the lidar.
+Results equal a brute-force evaluation over everything (``windowed=False``) up to float rounding,
+as the tests check.
 """
 
 from __future__ import annotations
@@ -89,7 +91,14 @@ def generate(key: jax.Array, hardcore: bool) -> Terrain:
     """A random course with the distribution of Gymnasium's ``_generate_terrain(hardcore)``.
 
     The same state machine (GRASS / STUMP / STAIRS / PIT, ``oneshot`` first steps, counters) and
-    integer ranges, run as a ``lax.scan`` over the 200 grid points; ``hardcore`` is static.
+    integer ranges, run as a ``lax.scan`` over the 200 grid points. ``hardcore`` is a static Python
+    bool (bind it with ``functools.partial`` before ``jit``/``vmap``). The random stream is JAX's,
+    so a seed gives a different course than numpy's; the distribution is the same.
+
+    The edge polyline keeps Gymnasium's quirks: in a pit it runs from the rim to the floor inside
+    the wall boxes; over up-stairs it is a ramp lagging the slabs that rises up to 0.75*S above a
+    tread before the next riser and leaves the grass 0.5*S above the top tread; over down-stairs
+    it stays below the treads. Boxes of an obstacle starting near the end may reach past x[-1].
     """
     hardcore = bool(hardcore)
     idx = jnp.arange(TERRAIN_LENGTH, dtype=jnp.int32)
@@ -306,7 +315,7 @@ def _in_convex(pts, poly):
 
 
 def _edges_within(pa, pb, qa, qb, margin):
-    """(n,) whether any edge pa-pb (k, 2) of a polygon is within margin of each segment qa-qb (n, 2)."""
+    """(n,): is any polygon edge pa-pb (k, 2) within margin of each segment qa-qb (n, 2)?"""
     pa, pb = pa[:, None], pb[:, None]            # (k, 1, 2)
     qa, qb = qa[None], qb[None]                  # (1, n, 2)
     d2 = jnp.minimum(jnp.minimum(_seg_dist2(pa, qa, qb), _seg_dist2(pb, qa, qb)),
