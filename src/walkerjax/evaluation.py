@@ -24,10 +24,13 @@ key                    shape        meaning
 ``qpos0``              (N, nq)      joint positions at reset (``record_qpos=True``)
 ``foot_heights``       (T, N, F)    foot heights, if the env has ``foot_heights(data)``
 ``foot_contact``       (T, N, F)    foot-ground contact (0/1), if the env provides it
+``fell``               (T, N)       1 where the step ended the episode by a fall, if the env
+                                    reports ``metrics["fell"]`` (else every termination is a fall)
+``terrain``            pytree (N..) the episode's course, if the env keeps ``info["terrain"]``
 =====================  ===========  ======================================================
 
-Contact signal: an env may define ``foot_contact(data)`` or ``foot_contacts(data)`` -> (F,) (any
-dtype, nonzero = contact);
+Contact signal: an env may define ``state_foot_contact(state)`` (from the whole env State, e.g. its
+observation), or ``foot_contact(data)`` / ``foot_contacts(data)`` -> (F,) (any dtype, nonzero = contact);
 otherwise, if it has ``foot_heights(data)``, contact is ``height < threshold`` with the threshold
 from ``env.foot_contact_height`` or the expert's ``expert_params.contact_height``.
 
@@ -55,7 +58,7 @@ PolicyFn = Callable[[State], jax.Array]
 SUMMARY_KEYS = ("episodes", "mean_distance", "std_distance", "mean_speed", "fall_rate",
                 "mean_return", "mean_length_s")
 _RESERVED = {"reward", "done", "truncation", "alive", "action", "obs", "x0", "qpos", "qvel",
-             "qpos0", "foot_heights", "foot_contact"}
+             "qpos0", "foot_heights", "foot_contact", "terrain"}
 
 _PROGRAMS: dict = {}
 _MAX_PROGRAMS = 16
@@ -129,6 +132,7 @@ def _freeze(new: State, old: State, keep: jax.Array) -> State:
 def _build_program(env: Env, policy_static, num_envs: int, num_steps: int, record_qpos: bool):
     raw = env.unwrapped
     heights_fn, contact_fn = _contact_fns(raw)
+    state_contact_fn = getattr(raw, "state_foot_contact", None)
 
     def one_step(policy, state: State, alive: jax.Array):
         action = policy(state)
@@ -146,7 +150,9 @@ def _build_program(env: Env, policy_static, num_envs: int, num_steps: int, recor
             out["qvel"] = data.qvel
         if heights_fn is not None:
             out["foot_heights"] = heights_fn(data)
-        if contact_fn is not None:
+        if state_contact_fn is not None:
+            out["foot_contact"] = jnp.asarray(state_contact_fn(new)).astype(jnp.float32)
+        elif contact_fn is not None:
             out["foot_contact"] = jnp.asarray(contact_fn(data)).astype(jnp.float32)
         next_alive = alive * (1.0 - (new.done > 0).astype(alive.dtype))
         return new, next_alive, out
@@ -164,6 +170,8 @@ def _build_program(env: Env, policy_static, num_envs: int, num_steps: int, recor
 
         _, traj = jax.lax.scan(body, (state0, alive0), None, length=num_steps)
         traj["x0"] = state0.metrics["x_position"]
+        if "terrain" in state0.info:
+            traj["terrain"] = state0.info["terrain"]
         if record_qpos:
             traj["qpos0"] = state0.pipeline_state.qpos
         return traj
@@ -214,7 +222,7 @@ def rollout(env: Env, policy_fn: PolicyFn, key: jax.Array, num_envs: int,
         log(f"rolling out {num_envs} episodes ({num_steps} steps, {num_steps * env.dt:.1f} s "
             "of sim each)...")
     traj = jax.device_get(entry[1](policy_dyn, key))
-    traj = {k: np.asarray(v) for k, v in traj.items()}
+    traj = {k: jax.tree.map(np.asarray, v) for k, v in traj.items()}
     if log:
         log(f"rolled out in {time.perf_counter() - t0:.1f} s")
     return traj
@@ -235,7 +243,9 @@ def episode_stats(traj: dict[str, np.ndarray], dt: float) -> dict[str, np.ndarra
     time_s = length * dt
     speed = np.where(time_s > 0, distance / np.maximum(time_s, 1e-12), 0.0)
     done = np.asarray(traj["done"], np.float64) * alive
-    if "truncation" in traj:
+    if "fell" in traj:       # the env tells falls from other terminations (e.g. a finish line)
+        fell = (np.asarray(traj["fell"], np.float64) * alive).sum(0) > 0
+    elif "truncation" in traj:
         terminated = done * (1.0 - np.asarray(traj["truncation"], np.float64))
         fell = terminated.sum(0) > 0
     else:   # no truncation flag: an episode that ended before the last recorded step fell
@@ -253,13 +263,17 @@ def summarize(traj: dict[str, np.ndarray], dt: float) -> dict[str, float]:
     torso ``x_position`` at the episode's last step minus at reset.
     """
     s = episode_stats(traj, dt)
-    return {"episodes": int(s["length"].shape[0]),
+    summary = {"episodes": int(s["length"].shape[0]),
             "mean_distance": float(np.mean(s["distance"])),
             "std_distance": float(np.std(s["distance"])),
             "mean_speed": float(np.mean(s["speed"])),
             "fall_rate": float(np.mean(s["fell"])),
             "mean_return": float(np.mean(s["return"])),
             "mean_length_s": float(np.mean(s["time"]))}
+    if "finished" in traj:     # envs with a finish line (BipedalWalker)
+        alive = np.asarray(traj["alive"], np.float64)
+        summary["finish_rate"] = float(np.mean((np.asarray(traj["finished"]) * alive).sum(0) > 0))
+    return summary
 
 
 def _overrides_key(overrides: dict) -> tuple:

@@ -109,23 +109,26 @@ class MjxEnv(Env):
         else:
             data = mjx.make_data(self.mjx_model)
         data = data.replace(qpos=qpos, qvel=qvel, ctrl=jnp.zeros(self.mj_model.nu))
-        return mjx.forward(self.mjx_model, data) if forward else data
+        return mjx.forward(self.mjx_model, data) if forward else data if forward else data
 
-    def physics_step(self, data: Any, ctrl: jax.Array | Callable[[Any], jax.Array],
-                     on_substep: Callable[[Any, Any], Any] | None = None, carry: Any = None):
-        """Run ``n_substeps`` physics steps; ``ctrl`` is held, or, when it is a callable
-        ``data -> ctrl``, evaluated before every physics step (a servo closing a loop on the
-        current velocities). ``on_substep(data, carry) -> carry`` is evaluated after every physics
-        step (e.g. to track an event-driven controller's state)."""
-        ctrl_fn = ctrl if callable(ctrl) else None
-        if ctrl_fn is None:
-            data = data.replace(ctrl=ctrl)
+    def physics_step(self, data: Any, ctrl: jax.Array,
+                     on_substep: Callable[[Any, Any], Any] | None = None, carry: Any = None,
+                     before_substep: Callable[[Any], Any] | None = None, model: Any = None):
+        """Run ``n_substeps`` physics steps with ``ctrl`` held.
+
+        ``before_substep(data) -> data`` runs before every physics step (e.g. to drive a motor's
+        rotor at its target speed); ``on_substep(data, carry) -> carry`` after every physics step
+        (e.g. to track an event-driven controller's state). ``model`` replaces the env's MJX model
+        for this step (per-env, per-step model values such as motor torque caps).
+        """
+        model = self.mjx_model if model is None else model
+        data = data.replace(ctrl=ctrl)
 
         def body(c, _):
             d, cc = c
-            if ctrl_fn is not None:
-                d = d.replace(ctrl=ctrl_fn(d))
-            d = mjx.step(self.mjx_model, d)
+            if before_substep is not None:
+                d = before_substep(d)
+            d = mjx.step(model, d)
             if on_substep is not None:
                 cc = on_substep(d, cc)
             return (d, cc), None

@@ -14,10 +14,14 @@ within Box2D's 0.02 m contact distance of the terrain is detected geometrically 
 Leg contacts go through the slot pairs of :mod:`walkerjax.envs.bipedal_contacts`.
 
 Motors: Box2D drives each joint toward ``speed * sign(a)`` (4 rad/s hips, 6 rad/s knees) with a
-torque cap of ``80 |a|``. Here, at every physics substep, ``tau = clip(k (speed sign(a) - qdot),
--80 |a|, 80 |a|)`` with ``k`` set from each joint's effective inertia at the reset pose so the
-servo closes the speed gap within about two substeps (Box2D's velocity constraint closes it in
-one 20 ms step) while staying well inside the explicit-integration stability limit.
+torque cap of ``80 |a|``, as a velocity constraint solved together with the contacts and limits.
+An explicit servo cannot do that (a free shin needs a gain 60x lower than a shin lifting the
+body), so each joint is a motor in MuJoCo's own constraint solver: a *rotor* hinge (huge
+armature) spun at ``speed * sign(a)`` before every substep, and between rotor and limb a *clutch*
+hinge with frictionloss ``80 |a|`` (set per env and step in the model), which holds the limb at
+the rotor's speed unless that takes more torque than the cap. A joint's angle is the sum of its
+rotor and clutch angles; the rotor angle is folded into the clutch before every substep, so the
+clutch hinge carries the joint limit.
 
 Physics: 50 Hz env steps, ``substeps`` (default 4) MuJoCo steps of 5 ms each. 5 ms keeps the
 contacts' default time constant (0.02 s) above MuJoCo's 2 dt safety limit and resolves the
@@ -68,7 +72,11 @@ INIT_X = bt.TERRAIN_STEP * bt.TERRAIN_STARTPAD / 2
 RESET_JOINTS = (0.4352, -0.8849, 0.3380, -0.8834)
 SPEEDS = np.array([SPEED_HIP, SPEED_KNEE, SPEED_HIP, SPEED_KNEE], np.float32)
 EPISODE_STEPS = {False: 1600, True: 2000}
-_SERVO_SUBSTEPS = 2.0       # servo time constant in substeps
+ROTOR_ARMATURE = 1e4         # kg m^2: the rotor keeps its speed within a substep (dv ~ 1e-5 rad/s)
+JOINTS = ("hip0", "knee0", "hip1", "knee1")
+# qpos / qvel indices: root (x, z, pitch), then per joint its rotor and clutch hinge (tree order)
+ROTOR_IDX = np.array([3, 5, 7, 9])
+CLUTCH_IDX = ROTOR_IDX + 1
 
 
 def polygon_mass(vertices: np.ndarray, density: float) -> tuple[float, np.ndarray, float]:
@@ -127,12 +135,16 @@ def mjcf(timestep: float, iterations: int, ls_iterations: int) -> str:
         geoms += [f'<geom name="{LEG_BODIES[k]}_e{j}" type="capsule" size="{contacts.SKIN}" '
                   f'fromto="{a[0]:.6f} 0 {a[1]:.6f} {b[0]:.6f} 0 {b[1]:.6f}" group="3"/>'
                   for j, (a, b) in enumerate(edges)]
-        return (f'<body name="{LEG_BODIES[k]}" pos="0 0 {pos_z:.6f}">'
-                f'<joint name="{joint}{side}" type="hinge" axis="0 -1 0" range="{rng[0]} {rng[1]}"/>'
+        return (f'<body name="{joint}{side}_rotor" pos="0 0 {pos_z:.6f}">'
+                f'<joint name="{joint}{side}_rotor" type="hinge" axis="0 -1 0" armature="{ROTOR_ARMATURE}"/>'
+                '<inertial pos="0 0 0" mass="1e-3" diaginertia="1e-6 1e-6 1e-6"/>'
+                f'<body name="{LEG_BODIES[k]}">'
+                f'<joint name="{joint}{side}" type="hinge" axis="0 -1 0" range="{rng[0]} {rng[1]}" '
+                f'frictionloss="{MOTORS_TORQUE}" solreffriction="{2 * timestep} 1"/>'
                 f'{inertial(m, (0.0, -LEG_H / 2), i)}{"".join(geoms)}')
 
     legs = "".join(leg_body(2 * s, LEG_W / 2, True, LEG_DOWN) + leg_body(2 * s + 1, LOWER_W / 2,
-                   False, -LEG_H) + "</body></body>" for s in range(2))
+                   False, -LEG_H) + "</body></body></body></body>" for s in range(2))
     hull_vertices = " ".join(f"{x:.6f} {y} {z:.6f}" for x, z in HULL_POLY for y in (-0.05, 0.05))
     slots, pairs = [], []
     corner_id = edge_id = 0
@@ -148,8 +160,6 @@ def mjcf(timestep: float, iterations: int, ls_iterations: int) -> str:
                          f'<geom name="vertex{edge_id}" type="sphere" size="{contacts.SKIN}" rgba="0 0 0 0" group="4"/></body>')
             pairs.append(f'<pair geom1="{LEG_BODIES[k]}_e{j}" geom2="vertex{edge_id}"/>')
             edge_id += 1
-    motors = "".join(f'<motor name="{j}" joint="{j}" ctrllimited="false"/>'
-                     for j in ("hip0", "knee0", "hip1", "knee1"))
     return f"""<mujoco model="bipedal_walker">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{timestep}" gravity="0 0 -10" iterations="{iterations}" ls_iterations="{ls_iterations}"/>
@@ -172,7 +182,6 @@ def mjcf(timestep: float, iterations: int, ls_iterations: int) -> str:
     {"".join(slots)}
   </worldbody>
   <contact>{"".join(pairs)}</contact>
-  <actuator>{motors}</actuator>
 </mujoco>"""
 
 
@@ -202,8 +211,8 @@ class BipedalWalker(MjxEnv):
                                       for i in range(self.n_corners)
                                       for p in range(contacts.PLANES_PER_CORNER)])
         self._vertex_mocap = np.array([model.body(f"vertex{i}").mocapid[0] for i in range(self.n_edges)])
-        self._qpos0 = jnp.asarray(self._reset_qpos(model), jnp.float32)
-        self._servo_gain = jnp.asarray(self._servo_gains(model, self._qpos0), jnp.float32)
+        assert [model.joint(f"{j}_rotor").qposadr[0] for j in JOINTS] == ROTOR_IDX.tolist()
+        self._qpos0 = jnp.asarray(self._reset_qpos(), jnp.float32)
         self._hull_com = jnp.asarray(polygon_mass(HULL_POLY, HULL_DENSITY)[1], jnp.float32)
         self._total_mass = float(model.body_subtreemass[model.body("hull").id])
 
@@ -214,22 +223,13 @@ class BipedalWalker(MjxEnv):
 
     # --- model-derived constants ---------------------------------------------------------------
     @staticmethod
-    def _reset_qpos(model) -> np.ndarray:
+    def _reset_qpos() -> np.ndarray:
         """Box2D's post-reset joint angles, the feet at the contact distance above the start pad."""
-        qpos = np.array([INIT_X, 0.0, 0.0, *RESET_JOINTS])
+        qpos = np.zeros(11)
+        qpos[0], qpos[CLUTCH_IDX] = INIT_X, RESET_JOINTS
         feet = np.asarray(leg_polygons(jnp.asarray(qpos, jnp.float32)))[[1, 3]]
-        lowest = float(feet[..., 1].min())
-        qpos[1] = bt.TERRAIN_HEIGHT + CONTACT_DISTANCE - lowest
+        qpos[1] = bt.TERRAIN_HEIGHT + CONTACT_DISTANCE - float(feet[..., 1].min())
         return qpos
-
-    def _servo_gains(self, model, qpos) -> np.ndarray:
-        data = mujoco.MjData(model)
-        data.qpos[:] = np.asarray(qpos)
-        mujoco.mj_forward(model, data)
-        m = np.zeros((model.nv, model.nv))
-        mujoco.mj_fullM(model, data, m)
-        inertia = 1.0 / np.diag(np.linalg.inv(m))[3:]
-        return inertia / (_SERVO_SUBSTEPS * model.opt.timestep)
 
     # --- API -----------------------------------------------------------------------------------
     def reset(self, key: jax.Array) -> State:
@@ -242,7 +242,8 @@ class BipedalWalker(MjxEnv):
         zero = jnp.zeros(())
         info = {"terrain": terrain, "shaping": self._shaping(data.qpos),
                 "heuristic": heur.initial_state()}
-        metrics = {"x_position": data.qpos[0], "forward_velocity": zero}
+        metrics = {"x_position": data.qpos[0], "forward_velocity": zero, "fell": zero,
+                   "finished": zero}
         return State(pipeline_state=data, obs=obs, reward=zero, done=zero, metrics=metrics,
                      info=info)
 
@@ -254,7 +255,8 @@ class BipedalWalker(MjxEnv):
                               "bipedal_walker: the action has NaN or inf entries")
         terrain = state.info["terrain"]
         data0 = self._with_slots(state.pipeline_state, terrain)
-        data, _ = self.physics_step(data0, lambda d: self.motor_torques(d.qvel[3:], action))
+        data, _ = self.physics_step(data0, jnp.zeros(0), before_substep=self.rotor_drive(action),
+                                    model=self.motor_model(action))
         obs, hull_touch = self._observe(data, terrain)
         shaping = self._shaping(data.qpos)
         x = data.qpos[0]
@@ -262,23 +264,46 @@ class BipedalWalker(MjxEnv):
         reward = shaping - state.info["shaping"] - 0.00035 * MOTORS_TORQUE * jnp.sum(a)
         fell = hull_touch | (x < 0)
         reward = jnp.where(fell, -100.0, reward)
-        done = (fell | (x > FINISH_X)).astype(jnp.float32)
+        finished = x > FINISH_X
+        done = (fell | finished).astype(jnp.float32)
         _, hstate = heur.heuristic(state.info["heuristic"], state.obs)
         info = dict(state.info, shaping=shaping, heuristic=hstate)
-        metrics = {"x_position": x, "forward_velocity": (x - data0.qpos[0]) * FPS}
+        metrics = {"x_position": x, "forward_velocity": (x - data0.qpos[0]) * FPS,
+                   "fell": fell.astype(jnp.float32), "finished": finished.astype(jnp.float32)}
         return state.replace(pipeline_state=data, obs=obs, reward=reward, done=done,
                              metrics=metrics, info=info)
+
+    @staticmethod
+    def state_foot_contact(state: State) -> jax.Array:
+        """The lower legs' ground-contact flags, as the observation reports them (obs[8], obs[13])."""
+        return state.obs[jnp.array([8, 13])]
 
     def expert_action(self, state: State) -> jax.Array:
         """Gymnasium's heuristic controller's action at this state."""
         return heur.heuristic(state.info["heuristic"], state.obs)[0]
 
     # --- physics pieces ------------------------------------------------------------------------
-    def motor_torques(self, joint_vel: jax.Array, action: jax.Array) -> jax.Array:
-        """Box2D's motor as a capped speed servo: torque toward ``speed * sign(a)``, |tau| <= 80 |a|."""
-        cap = MOTORS_TORQUE * jnp.clip(jnp.abs(action), 0.0, 1.0)
+    def motor_model(self, action: jax.Array):
+        """The MJX model with each clutch's frictionloss at the torque cap ``80 |a|``.
+
+        MJX keeps a frictionloss row of bound 0 as a rigid velocity constraint (C MuJoCo drops
+        it), so a zero cap becomes 1e-6 N m: a free joint, as Box2D's motor at a = 0."""
+        cap = jnp.maximum(MOTORS_TORQUE * jnp.clip(jnp.abs(action), 0.0, 1.0), 1e-6)
+        return self.mjx_model.replace(
+            dof_frictionloss=self.mjx_model.dof_frictionloss.at[CLUTCH_IDX].set(cap))
+
+    @staticmethod
+    def rotor_drive(action: jax.Array):
+        """``data -> data`` before a substep: rotors at ``speed * sign(a)``, their angles and the
+        rest of their speed moved into the clutches, so each limb's state is unchanged."""
         target = SPEEDS * jnp.sign(action)
-        return jnp.clip(self._servo_gain * (target - joint_vel), -cap, cap)
+
+        def drive(d):
+            q, v = d.qpos, d.qvel
+            q = q.at[CLUTCH_IDX].add(q[ROTOR_IDX]).at[ROTOR_IDX].set(0.0)
+            v = v.at[CLUTCH_IDX].add(v[ROTOR_IDX] - target).at[ROTOR_IDX].set(target)
+            return d.replace(qpos=q, qvel=v)
+        return drive
 
     def _data_at(self, qpos, qvel, terrain):
         # Everything the env reads is computed from qpos / qvel here; mjx.step derives the rest.
@@ -310,8 +335,8 @@ class BipedalWalker(MjxEnv):
         contact = jnp.stack([bt.touches(terrain, polys[k], CONTACT_DISTANCE) for k in (1, 3)])
         hull = _transform(HULL_POLY.astype(np.float32), q[:2], q[2])
         hull_touch = bt.touches(terrain, hull, CONTACT_DISTANCE)
-        joints = q[3:]
-        speeds = v[3:] / SPEEDS
+        joints = joint_angles(q)
+        speeds = joint_angles(v) / SPEEDS
         lidar = bt.lidar(terrain, q[:2])
         obs = jnp.concatenate([
             jnp.stack([q[2], 2.0 * v[2] / FPS, 0.3 * v_com[0] * (600 / SCALE) / FPS,
@@ -332,13 +357,19 @@ def _transform(local: jax.Array, origin: jax.Array, angle: jax.Array) -> jax.Arr
     return jnp.asarray(local) @ rot.T + origin
 
 
+def joint_angles(qpos: jax.Array) -> jax.Array:
+    """[hip0, knee0, hip1, knee1] joint angles (rotor + clutch); with ``qvel``, joint speeds."""
+    return qpos[ROTOR_IDX] + qpos[CLUTCH_IDX]
+
+
 def leg_frames(qpos: jax.Array):
     """World (origin, angle) of each leg body [upper0, lower0, upper1, lower1] from ``qpos``
     (planar forward kinematics: hip at the hull's (0, LEG_DOWN), knee at the upper leg's bottom)."""
     origin, theta = qpos[:2], qpos[2]
+    joints = joint_angles(qpos)
     frames = []
     for side in range(2):
-        hip, knee = qpos[3 + 2 * side], qpos[4 + 2 * side]
+        hip, knee = joints[2 * side], joints[2 * side + 1]
         hip_pos = _transform(jnp.array([[0.0, LEG_DOWN]]), origin, theta)[0]
         a_upper = theta + hip
         knee_pos = _transform(jnp.array([[0.0, -LEG_H]]), hip_pos, a_upper)[0]

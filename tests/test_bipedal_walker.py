@@ -1,0 +1,199 @@
+"""The BipedalWalker envs against Box2D / Gymnasium: mass properties, kinematics, observation
+formulas on the same physical state, motors, reward, termination, the zero-action slump, and
+bad input. Gymnasium's own numbers come from ``benchmarks/gymnasium_bipedal_reference.json``
+(``benchmarks/gymnasium_bipedal_reference.py``) or from Box2D directly."""
+
+import json
+import math
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+import walkerjax as wj
+from walkerjax.envs import bipedal_terrain as bt
+from walkerjax.envs import bipedal_walker as bw
+
+Box2D = pytest.importorskip("Box2D")
+REFERENCE = json.loads((Path(__file__).resolve().parents[1] / "benchmarks" / "results"
+                        / "gymnasium_bipedal_reference.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def env():
+    return wj.make_env("bipedal_walker", auto_reset=False)
+
+
+@pytest.fixture(scope="module")
+def rollout(env):
+    """A jitted ``(state, actions (T, 4)) -> (final state, per-step (qpos, qvel, obs, reward, done))``."""
+    @jax.jit
+    def run(state, actions):
+        def body(s, a):
+            s2 = env.step(s, a)
+            return s2, (s2.pipeline_state.qpos, s2.pipeline_state.qvel, s2.obs, s2.reward, s2.done)
+        return jax.lax.scan(body, state, actions)
+    return run
+
+
+def _box2d_world_like_gymnasium():
+    """A Box2D world with Gymnasium's walker fixtures (no terrain), for mass properties."""
+    from gymnasium.envs.box2d import bipedal_walker as gbw
+    world = Box2D.b2World()
+    hull = world.CreateDynamicBody(position=(0, 0), fixtures=gbw.HULL_FD)
+    upper = world.CreateDynamicBody(position=(0, 0), fixtures=gbw.LEG_FD)
+    lower = world.CreateDynamicBody(position=(0, 0), fixtures=gbw.LOWER_FD)
+    return world, (hull, upper, lower)      # the bodies live only as long as their world
+
+
+def test_mass_properties_match_box2d():
+    world, (hull, upper, lower) = _box2d_world_like_gymnasium()
+    model = bw.BipedalWalker().mj_model
+    for name, body in (("hull", hull), ("upper0", upper), ("lower1", lower)):
+        i = model.body(name).id
+        assert model.body_mass[i] == pytest.approx(body.mass, rel=1e-5)
+        com = np.array([model.body_ipos[i][0], model.body_ipos[i][2]])
+        if name != "hull":
+            com = com - np.array([0.0, -bw.LEG_H / 2])       # leg bodies hang from their joint
+        np.testing.assert_allclose(com, np.array(body.localCenter), atol=1e-6)
+        # pybox2d's inertia is about the body origin; MuJoCo's about the centre of mass.
+        about_com = body.inertia - body.mass * float(np.dot(body.localCenter, body.localCenter))
+        assert model.body_inertia[i][1] == pytest.approx(about_com, rel=1e-5)
+
+
+def test_planar_kinematics_match_mujoco(env):
+    model = env.unwrapped.mj_model
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        q = np.array([rng.uniform(0, 80), rng.uniform(3, 8), *rng.uniform(-1.5, 1.5, 5)])
+        data.qpos[:] = q
+        mujoco.mj_forward(model, data)
+        polys = np.asarray(bw.leg_polygons(jnp.asarray(q, jnp.float32)))
+        for k, name in enumerate(bw.LEG_BODIES):
+            box = model.geom(f"{name}_box").id
+            centre = data.geom_xpos[box][[0, 2]]
+            np.testing.assert_allclose(polys[k].mean(0), centre, atol=2e-5)
+
+
+def test_observation_formulas_on_the_same_state_as_box2d(env):
+    """Joint angles / speeds, the hull's COM velocity and the scalings agree with Gymnasium's
+    formulas evaluated by Box2D on bodies placed at the same physical state."""
+    import gymnasium as gym
+    genv = gym.make("BipedalWalker-v3").unwrapped
+    genv.reset(seed=0)
+    rng = np.random.default_rng(2)
+    hull_angle, omega = 0.3, rng.uniform(-2, 2, 5)      # hull, upper0, lower0, upper1, lower1
+    v_com = rng.uniform(-2, 2, 2)
+    hull = genv.hull
+    hull.position, hull.angle = (10.0, 6.0), hull_angle
+    hull.linearVelocity, hull.angularVelocity = tuple(v_com), float(omega[0])
+    v_origin = np.array(hull.GetLinearVelocityFromWorldPoint(hull.position))
+    angles = hull_angle + np.array([0.4, 0.4 - 0.9, -0.2, -0.2 - 0.5])
+    for leg, a, w in zip(genv.legs, angles, omega[1:]):
+        leg.angle, leg.angularVelocity = float(a), float(w)
+    qpos = np.array([10.0, 6.0, hull_angle, 0.4, -0.9, -0.2, -0.5])
+    qvel = np.array([*v_origin, omega[0], omega[1] - omega[0], omega[2] - omega[1],
+                     omega[3] - omega[0], omega[4] - omega[3]])
+    state = env.reset(jax.random.PRNGKey(0))
+    data = state.pipeline_state.replace(qpos=jnp.asarray(qpos, jnp.float32),
+                                        qvel=jnp.asarray(qvel, jnp.float32))
+    obs = np.asarray(env.unwrapped._observe(data, state.info["terrain"])[0])
+    j = genv.joints
+    expected = [hull.angle, 2.0 * hull.angularVelocity / 50, 0.3 * v_com[0] * (600 / 30) / 50,
+                0.3 * v_com[1] * (400 / 30) / 50, j[0].angle, j[0].speed / 4, j[1].angle + 1.0,
+                j[1].speed / 6]
+    np.testing.assert_allclose(obs[:8], expected, atol=2e-5)
+    np.testing.assert_allclose(obs[9:13], [j[2].angle, j[2].speed / 4, j[3].angle + 1.0,
+                                           j[3].speed / 6], atol=2e-5)
+
+
+def test_reset_matches_box2d_after_its_joint_resolution(env):
+    """Gymnasium's reset leaves violated joints that Box2D resolves in its first step; walkerjax
+    starts from that resolved pose: compare with Box2D's state one zero-action step later."""
+    ref = REFERENCE["reset_seed0"]["zero_action_trace"][0]
+    state = env.reset(jax.random.PRNGKey(0))
+    q = np.asarray(state.pipeline_state.qpos)
+    np.testing.assert_allclose(q[3:], ref["joint_angles"], atol=5e-4)
+    assert q[0] == pytest.approx(bw.INIT_X, abs=1e-5)
+    assert q[1] == pytest.approx(ref["hull_position"][1], abs=0.03)
+    assert np.asarray(state.obs)[[8, 13]].tolist() == [1.0, 1.0]      # both feet down
+    assert float(state.reward) == 0.0
+
+
+def test_zero_action_slump_follows_box2d(env, rollout):
+    """With a = 0 the joints are free: the walker sinks onto its knee limits, then tips nose-up,
+    as Box2D's trace does (step by step within a few cm / a few hundredths of a rad)."""
+    trace = REFERENCE["reset_seed0"]["zero_action_trace"]
+    _, (q, _, _, _, _) = rollout(env.reset(jax.random.PRNGKey(0)), jnp.zeros((60, 4)))
+    q = np.asarray(q)
+    for t in (5, 15, 30, 45):          # trace[t] is Box2D's state after step t + 1
+        ref = trace[t]
+        assert q[t, 1] == pytest.approx(ref["hull_position"][1], abs=0.05), t
+        np.testing.assert_allclose(q[t, 4::2], np.array(ref["joint_angles"])[1::2], atol=0.08)
+        assert q[t, 2] == pytest.approx(ref["hull_angle"], abs=0.05), t
+    assert q[55, 2] > 0.5 and trace[55]["hull_angle"] > 0.5   # tipped well forward, both
+
+
+@pytest.mark.parametrize("joint,speed", [(0, 4.0), (1, 6.0), (2, 4.0), (3, 6.0)])
+def test_motor_speed_saturates_like_box2d(env, rollout, joint, speed):
+    """Full action drives a free joint to its motor speed within two steps and holds it there
+    (Box2D: within one step), never faster."""
+    start = env.reset(jax.random.PRNGKey(0))
+    for sign in (1.0, -1.0):
+        a = jnp.zeros((12, 4)).at[:, joint].set(sign)
+        _, (q, v, _, _, _) = rollout(start, a)
+        v, q = np.asarray(v)[:, 3 + joint], np.asarray(q)[:, 3 + joint]
+        lo, hi = (bw.HIP_RANGE if joint % 2 == 0 else bw.KNEE_RANGE)
+        free = (q > lo + 0.05) & (q < hi - 0.05)       # before the joint reaches its limit
+        assert free[:2].all()
+        assert abs(v[1]) == pytest.approx(speed, rel=0.03)
+        assert np.all(np.abs(v[free]) <= speed * 1.03)
+
+
+def test_reward_and_termination_follow_gymnasium(env, rollout):
+    """reward_t = shaping_t - shaping_{t-1} - 0.028 sum |a|, with shaping = 130 x / 30 - 5 |angle|;
+    a fall replaces it with -100 and ends the episode."""
+    rng = np.random.default_rng(3)
+    actions = jnp.asarray(rng.uniform(-1, 1, (80, 4)), jnp.float32)
+    start = env.reset(jax.random.PRNGKey(4))
+    _, (q, _, _, r, done) = rollout(start, actions)
+    q, r, done = np.asarray(q, np.float64), np.asarray(r), np.asarray(done)
+    q_prev = np.concatenate([np.asarray(start.pipeline_state.qpos)[None], q[:-1]])
+    shaping = lambda x: 130 * x[:, 0] / 30 - 5 * np.abs(x[:, 2])  # noqa: E731
+    expected = shaping(q) - shaping(q_prev) - 0.028 * np.abs(np.asarray(actions)).sum(1)
+    end = int(np.argmax(done > 0)) if done.any() else len(done)
+    np.testing.assert_allclose(r[:end], expected[:end], atol=2e-4)
+    if done.any():
+        assert r[end] == -100.0 or q[end, 0] > bw.FINISH_X
+
+
+def test_hull_on_the_ground_ends_the_episode_with_minus_100(env):
+    state = env.reset(jax.random.PRNGKey(0))
+    q = np.asarray(state.pipeline_state.qpos).copy()
+    q[1] = bt.TERRAIN_HEIGHT + 0.25        # hull bottom (-0.267) just below the ground
+    data = state.pipeline_state.replace(qpos=jnp.asarray(q, jnp.float32))
+    nxt = env.step(state.replace(pipeline_state=data), jnp.zeros(4))
+    assert float(nxt.done) == 1.0 and float(nxt.reward) == -100.0
+
+
+def test_episode_limits_are_gymnasiums():
+    from walkerjax.evaluation import episode_length
+    assert episode_length(wj.make_env("bipedal_walker", auto_reset=False)) == 1600
+    assert episode_length(wj.make_env("bipedal_walker_hardcore", auto_reset=False)) == 2000
+    assert wj.make_env("bipedal_walker_hardcore").unwrapped.hardcore
+
+
+def test_bad_input_is_refused_clearly(env):
+    state = env.reset(jax.random.PRNGKey(0))
+    with pytest.raises(ValueError, match=r"shape \(4,\)"):
+        env.step(state, jnp.zeros(3))
+    with pytest.raises(Exception, match="NaN or inf"):
+        jax.block_until_ready(jax.jit(env.step)(state, jnp.array([0.0, jnp.nan, 0.0, 0.0])))
+    with pytest.raises(ValueError, match="unknown option"):
+        wj.make_env("bipedal_walker", hardcor=True)
+    with pytest.raises(ValueError, match="substeps"):
+        wj.make_env("bipedal_walker", substeps=0)
