@@ -1,9 +1,11 @@
-"""Physics throughput of the passive walker: MJX (jax / warp backends, two solver settings) at
-several batch sizes vs native MuJoCo (mujoco.rollout, all CPU threads) on the same machine.
+"""Env throughput: MJX (jax / warp backends, solver settings) at several batch sizes, each env
+driven by its expert with auto-reset, vs native MuJoCo (mujoco.rollout, all CPU threads) for the
+passive walker on the same machine.
 
-    python benchmarks/env_throughput.py --batches 256 4096 16384 --steps 200
-Prints a table and writes env_throughput.json (under $OUT or benchmarks/results/).
-Steps are physics steps (1 ms); each control step is 5 of them at the default 200 Hz.
+    python benchmarks/env_throughput.py --envs passive_walker bipedal_walker_hardcore \
+        --batches 256 4096 16384 --steps 200
+Prints a table and writes env_throughput.json (under $OUT or benchmarks/results/). Env steps are
+control steps (passive walker: 5 ms = 5 physics steps; BipedalWalker: 20 ms = 4 physics steps).
 """
 
 from __future__ import annotations
@@ -21,9 +23,12 @@ import walkerjax as wj
 from walkerjax.envs.passive_walker import load_model
 
 
-def mjx_rate(batch: int, steps: int, backend: str, iterations: int, ls_iterations: int):
-    env = wj.make_env("passive_walker", backend=backend, iterations=iterations,
-                      ls_iterations=ls_iterations)
+def mjx_rate(env_name: str, batch: int, steps: int, backend: str, iterations: int,
+             ls_iterations: int):
+    """(env steps/s, physics steps/s, compile s) of ``batch`` expert-driven envs."""
+    extra = {"warp_worlds": batch} if backend == "warp" else {}
+    env = wj.make_env(env_name, backend=backend, iterations=iterations,
+                      ls_iterations=ls_iterations, **extra)
     expert = jax.vmap(env.unwrapped.expert_action)
 
     def run(keys):
@@ -35,8 +40,8 @@ def mjx_rate(batch: int, steps: int, backend: str, iterations: int, ls_iteration
 
     keys = jax.random.split(jax.random.PRNGKey(0), batch)
     _, compile_s, median_s, _ = compile_and_time(run, keys, repeats=3)
-    physics_steps = batch * steps * env.unwrapped.n_substeps
-    return physics_steps / median_s, compile_s
+    env_steps = batch * steps
+    return env_steps / median_s, env_steps * env.unwrapped.n_substeps / median_s, compile_s
 
 
 def native_rate(batch: int, steps: int):
@@ -60,6 +65,7 @@ def native_rate(batch: int, steps: int):
 
 def main():
     p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--envs", nargs="+", default=["passive_walker"])
     p.add_argument("--batches", type=int, nargs="+", default=[256])
     p.add_argument("--steps", type=int, default=200, help="control steps per timed call")
     p.add_argument("--backends", nargs="+", default=["jax"])
@@ -68,25 +74,33 @@ def main():
     args = p.parse_args()
     rows, results = [], []
     dev = jax.devices()[0]
-    for batch in args.batches:
-        for backend in args.backends:
-            for solver in args.solver:
-                it, ls = (int(x) for x in solver.split("/"))
-                try:
-                    sps, comp = mjx_rate(batch, args.steps, backend, it, ls)
-                except Exception as e:  # noqa: BLE001 - record unavailable backends
-                    print(f"{backend} {solver} batch {batch}: {type(e).__name__}: {e}"[:300])
-                    continue
-                rows.append([f"mjx-{backend}", solver, batch, sps, comp])
-                results.append({"engine": f"mjx-{backend}", "solver": solver, "batch": batch,
-                                "physics_steps_per_s": sps, "compile_s": comp,
-                                "device": getattr(dev, "device_kind", dev.platform)})
-        sps, nthread = native_rate(batch, min(args.steps, 200))
-        rows.append([f"native-mujoco ({nthread} threads)", "4/8", batch, sps, 0.0])
-        results.append({"engine": "native-mujoco", "threads": nthread, "solver": "4/8",
-                        "batch": batch, "physics_steps_per_s": sps})
-    table("passive walker physics throughput (median of 3 timed calls)",
-          ["engine", "solver", "batch", "physics steps/s", "compile s"], rows)
+    for env_name in args.envs:
+        for batch in args.batches:
+            for backend in args.backends:
+                for solver in args.solver:
+                    it, ls = (int(x) for x in solver.split("/"))
+                    try:
+                        esps, psps, comp = mjx_rate(env_name, batch, args.steps, backend, it, ls)
+                    except Exception as e:  # noqa: BLE001 - record unavailable backends
+                        print(f"{env_name} {backend} {solver} batch {batch}: "
+                              f"{type(e).__name__}: {e}"[:300])
+                        continue
+                    rows.append([env_name, f"mjx-{backend}", solver, batch, esps, psps, comp])
+                    results.append({"env": env_name, "engine": f"mjx-{backend}", "solver": solver,
+                                    "batch": batch, "env_steps_per_s": esps,
+                                    "physics_steps_per_s": psps, "compile_s": comp,
+                                    "device": getattr(dev, "device_kind", dev.platform)})
+                    print(rows[-1], flush=True)
+            if env_name == "passive_walker":
+                sps, nthread = native_rate(batch, min(args.steps, 200))
+                rows.append([env_name, f"native-mujoco ({nthread} threads)", "4/8", batch,
+                             sps / 5, sps, 0.0])
+                results.append({"env": env_name, "engine": "native-mujoco", "threads": nthread,
+                                "solver": "4/8", "batch": batch, "env_steps_per_s": sps / 5,
+                                "physics_steps_per_s": sps})
+    table("env throughput, expert-driven with auto-reset (median of 3 timed calls)",
+          ["env", "engine", "solver", "batch", "env steps/s", "physics steps/s", "compile s"],
+          rows)
     write("env_throughput", {"steps_per_call": args.steps, "results": results})
 
 

@@ -41,3 +41,24 @@ def test_warp_backend_tracks_jax_backend():
 def test_warp_worlds_must_be_positive():
     with pytest.raises(ValueError, match="warp_worlds"):
         wj.make_env("passive_walker", warp_worlds=0)
+
+
+def test_bipedal_walker_on_warp_tracks_jax_backend():
+    """The BipedalWalker's per-step model (motor torque caps as clutch frictionloss) and mocap
+    contact slots reach MuJoCo Warp unchanged: 40 heuristic steps, 4 worlds, both backends."""
+    def run(backend):
+        env = wj.make_env("bipedal_walker", backend=backend, warp_worlds=N_ENVS, auto_reset=False)
+        expert = jax.vmap(env.unwrapped.expert_action)
+
+        @jax.jit
+        def go(keys):
+            def body(s, _):
+                s = jax.vmap(env.step)(s, expert(s))
+                return s, s.pipeline_state.qpos
+            return jax.lax.scan(body, jax.vmap(env.reset)(keys), None, length=40)[1]
+        return np.asarray(go(jax.random.split(jax.random.PRNGKey(0), N_ENVS)))
+
+    q_jax, q_warp = run("jax"), run("warp")
+    assert np.all(q_jax[-1, :, 0] > q_jax[0, :, 0] + 0.2)    # the heuristic walked forward
+    # measured: 1.5e-6 after 10 steps, 2.4e-4 after 40 (float32, different solver code)
+    np.testing.assert_allclose(q_warp, q_jax, atol=5e-3)
