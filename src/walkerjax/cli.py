@@ -127,7 +127,10 @@ def _add_expert(sub) -> None:
                         "or none")
     p.add_argument("--render", choices=("auto", "gl", "stick"), default="auto",
                    help="video frames from MuJoCo's OpenGL renderer, a matplotlib stick figure, "
-                        "or GL with stick fallback (auto)")
+                        "or GL with stick fallback (auto); the bipedal walkers get a 2-D view of "
+                        "the terrain, the walker and its lidar (auto or stick)")
+    p.add_argument("--fps", type=float, default=30.0,
+                   help="video frame rate; the episode is subsampled to it (default 30)")
     p.set_defaults(func=cmd_expert)
 
 
@@ -136,6 +139,8 @@ def cmd_expert(args) -> int:
     check_env_name(args.env)
     if args.episodes < 1:
         raise UsageError(f"--episodes must be >= 1, got {args.episodes}")
+    if not args.fps > 0:
+        raise UsageError(f"--fps must be > 0, got {args.fps}")
     overrides = parse_overrides(_flatten(args.overrides))
     setup_compilation_cache()
 
@@ -162,7 +167,7 @@ def cmd_expert(args) -> int:
     elapsed = time.perf_counter() - t0
     dt = summary["dt"]
 
-    result = {k: summary[k] for k in evaluation.SUMMARY_KEYS}
+    result = _summary_entries(summary)
     result.update(env=args.env, seed=args.seed, policy="expert", dt=dt,
                   episode_seconds=float(evaluation.episode_length(env) * dt),
                   overrides={k: (v if isinstance(v, (int, float, str, bool, type(None)))
@@ -173,6 +178,7 @@ def cmd_expert(args) -> int:
         ("mean distance [m]", f"{result['mean_distance']:.3f} +- {result['std_distance']:.3f}"),
         ("mean speed [m/s]", f"{result['mean_speed']:.3f}"),
         ("fall rate", f"{result['fall_rate']:.1%}"),
+        *([("finish rate", f"{result['finish_rate']:.1%}")] if "finish_rate" in result else []),
         ("mean return", f"{result['mean_return']:.3f}"),
         ("mean episode length [s]", f"{result['mean_length_s']:.2f}"),
         ("wall time (compile + rollout) [s]", f"{elapsed:.1f}"),
@@ -182,19 +188,33 @@ def cmd_expert(args) -> int:
                            title=f"{args.env}: expert, episode 0 (seed {args.seed})")
     log(f"wrote {gait}")
     if args.video != "none":
-        result.update(_write_video(env, traj, dt, out / "episode", args.video, args.render))
+        result.update(_write_video(env, traj, dt, out / "episode", args.video, args.render,
+                                   fps=args.fps, title=f"{args.env} expert, episode 0"))
     write_json(out / "result.json", result)
     log(f"wrote {out / 'result.json'}")
     return 0
 
 
-def _write_video(env, traj, dt: float, stem: Path, video: str, render: str = "auto") -> dict:
-    """Renders episode 0 of ``traj`` to ``stem.gif``/``.mp4``; returns the result.json entries."""
+def _summary_entries(summary: dict) -> dict:
+    """The result.json entries of an :func:`walkerjax.evaluation.summarize` dict (with the
+    finish rate of envs that have a finish line)."""
+    from walkerjax import evaluation
+    keys = evaluation.SUMMARY_KEYS + (("finish_rate",) if "finish_rate" in summary else ())
+    return {k: summary[k] for k in keys}
+
+
+def _write_video(env, traj, dt: float, stem: Path, video: str, render: str = "auto", *,
+                 fps: float = 30.0, title: str | None = None) -> dict:
+    """Renders episode 0 of ``traj`` to ``stem.gif``/``.mp4`` (with its terrain, if the env keeps
+    one: the bipedal walkers); returns the result.json entries."""
     import numpy as np
 
     from walkerjax import viz
     n = int(np.asarray(traj["alive"])[:, 0].sum())
     qpos = np.concatenate([traj["qpos0"][0][None], traj["qpos"][:n, 0]])
+    terrain = traj.get("terrain")
+    if terrain is not None:     # episode 0's course (a NamedTuple of arrays, leading env axis)
+        terrain = type(terrain)(*(np.asarray(a)[0] for a in terrain))
     suffix = ".gif" if video == "gif" else ".mp4"
     if suffix == ".mp4" and not viz.mp4_available():
         if video == "mp4":
@@ -202,14 +222,16 @@ def _write_video(env, traj, dt: float, stem: Path, video: str, render: str = "au
     log(f"rendering episode 0 ({n * dt:.1f} s)...")
     t1 = time.perf_counter()
     try:
-        path = viz.render_video(env, qpos, stem.with_suffix(suffix), method=render)
+        path = viz.render_video(env, qpos, stem.with_suffix(suffix), fps=fps, method=render,
+                                terrain=terrain, title=title)
     except RuntimeError as e:
         raise UsageError(str(e)) from None
     method = viz.last_render_method
     how = (f"MuJoCo OpenGL renderer, MUJOCO_GL={method[3:]}" if method.startswith("gl:")
+           else "matplotlib 2-D view: terrain, walker, lidar" if method == "bipedal2d"
            else "matplotlib stick figure")
     log(f"wrote {path} ({how}; {time.perf_counter() - t1:.1f} s)")
-    return {"video": os.path.basename(path), "video_renderer": method}
+    return {"video": os.path.basename(path), "video_renderer": method, "video_fps": fps}
 
 
 def _has_expert(name: str) -> bool:
@@ -288,15 +310,18 @@ def _evaluate_run(program, params, out: Path, episodes: int, video: str, seed: i
     summary, traj = evaluation.evaluate(cfg.env, policy, episodes=episodes, seed=seed,
                                         env_overrides=dict(cfg.env_overrides), record_qpos=True,
                                         episode_seconds=cfg.episode_seconds)
-    result = {k: summary[k] for k in evaluation.SUMMARY_KEYS}
+    result = _summary_entries(summary)
     print_table(f"evaluation, {episodes} episodes", [
         ("mean distance [m]", f"{result['mean_distance']:.3f} +- {result['std_distance']:.3f}"),
         ("mean speed [m/s]", f"{result['mean_speed']:.3f}"),
-        ("fall rate", f"{result['fall_rate']:.1%}")])
+        ("fall rate", f"{result['fall_rate']:.1%}"),
+        *([("finish rate", f"{result['finish_rate']:.1%}")] if "finish_rate" in result else []),
+        ("mean return", f"{result['mean_return']:.3f}")])
     env = evaluation.get_eval_env(cfg.env, cfg.episode_seconds, **dict(cfg.env_overrides))
     viz.gait_figure(traj, summary["dt"], 0, out / "eval_gait.png", model=env, title=f"{cfg.env}: policy")
     if video != "none":
-        result.update(_write_video(env, traj, summary["dt"], out / "eval_episode", video))
+        result.update(_write_video(env, traj, summary["dt"], out / "eval_episode", video,
+                                   title=f"{cfg.env}: policy, episode 0"))
     write_json(out / "eval.json", result)
     log(f"wrote {out / 'eval.json'}, {out / 'eval_gait.png'}" + (f", {out / result['video']}" if "video" in result else ""))
     return result

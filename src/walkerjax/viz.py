@@ -4,7 +4,9 @@ All output is file based (PNG / GIF / MP4), drawn on matplotlib ``Figure`` objec
 canvas (pyplot and its global backend are never touched), so it works on headless machines.
 :func:`render_video` uses MuJoCo's OpenGL ``mujoco.Renderer`` when an offscreen
 GL (EGL or OSMesa) works, and otherwise draws a stick figure with matplotlib, which needs nothing
-beyond the pip packages.
+beyond the pip packages. The BipedalWalker envs, whose course is not part of the MuJoCo model, get
+a 2-D matplotlib side view instead (:func:`render_bipedal_frames`: terrain and obstacles, the
+walker, its lidar rays, a camera following the hull).
 """
 
 from __future__ import annotations
@@ -118,7 +120,8 @@ def gait_figure(traj: dict, dt: float, env_index: int = 0, path: str | os.PathLi
 
     For a BipedalWalker ``model`` (its joints have no MuJoCo actuators: each is a rotor and a
     clutch hinge) the panels show the four joint angles and speeds [hip 0, knee 0, hip 1, knee 1]
-    (``bipedal_walker.joint_angles``: rotor + clutch), the hull angle (``qpos[2]``, + = nose up),
+    (rotor + clutch, as ``bipedal_walker.joint_angles``, less the Box2D reference angles where the
+    env has them: the observation's angles), the hull angle (``qpos[2]``, + = nose up),
     the lower legs' ground contact (``traj["foot_contact"]``, the observation's flags) and their
     clearance above the terrain (lowest corner of each lower leg minus the terrain height there,
     from ``traj["terrain"]``), and the hull origin's path drawn over the course's profile. Leg 0
@@ -149,7 +152,10 @@ def gait_figure(traj: dict, dt: float, env_index: int = 0, path: str | os.PathLi
     if qpos is not None:
         if bipedal:
             from walkerjax.envs import bipedal_walker as bw
-            ang = qpos[:, bw.ROTOR_IDX] + qpos[:, bw.CLUTCH_IDX]
+            # joint angle = rotor + clutch angle, in Box2D's convention (the observation's: minus
+            # the joint's reference angle) where the env defines one
+            ref = np.asarray(getattr(bw, "REFERENCE_ANGLES", np.zeros(4)), np.float64)
+            ang = qpos[:, bw.ROTOR_IDX] + qpos[:, bw.CLUTCH_IDX] - ref
             vel = qvel[:, bw.ROTOR_IDX] + qvel[:, bw.CLUTCH_IDX]
             joints = [(f"{name[:-1]} {name[-1]}", ang[:, k], vel[:, k], False)
                       for k, name in enumerate(bw.JOINTS)]
@@ -201,7 +207,7 @@ def gait_figure(traj: dict, dt: float, env_index: int = 0, path: str | os.PathLi
             ylab, vlab, ttl, vttl = ("joint angle", "joint velocity", "joint angles (hinge joints)",
                                      "joint angular velocities")
             if bipedal:
-                ttl = "joint angles (rotor + clutch hinge)"
+                ttl = "joint angles (rotor + clutch hinge, Box2D convention)"
         else:
             ylab, vlab, ttl, vttl = ("joint position", "joint velocity",
                                      "prismatic joint positions", "prismatic joint velocities")
@@ -619,7 +625,7 @@ BIPEDAL_COLORS = {
 }
 BIPEDAL_VIEW_WIDTH = 12.0    # m of course across a frame
 _BIPEDAL_LEFT = 0.3          # hull origin this far (fraction of the view) from the left edge
-_BIPEDAL_HULL_Z = 0.55       # ... and this far from the bottom (smoothed, see bipedal_view)
+_BIPEDAL_HULL_Z = 0.62       # ... and this far from the bottom (smoothed, see bipedal_view)
 
 
 def _rgb(name: str) -> tuple[float, float, float]:
@@ -627,7 +633,8 @@ def _rgb(name: str) -> tuple[float, float, float]:
 
 
 def is_bipedal(env: Any) -> bool:
-    """Whether ``env`` (possibly wrapped) is a :class:`walkerjax.envs.bipedal_walker.BipedalWalker`."""
+    """Whether ``env`` (possibly wrapped) is a
+    :class:`walkerjax.envs.bipedal_walker.BipedalWalker`."""
     if env is None or isinstance(env, mujoco.MjModel):
         return False
     from walkerjax.envs.bipedal_walker import BipedalWalker
@@ -635,7 +642,8 @@ def is_bipedal(env: Any) -> bool:
 
 
 def _one_terrain(terrain: Any):
-    """A terrain (``Terrain`` of numpy / JAX arrays, one episode) as a ``Terrain`` of numpy arrays."""
+    """One episode's terrain (a ``Terrain`` of numpy / JAX arrays) as a ``Terrain`` of numpy
+    arrays."""
     from walkerjax.envs.bipedal_terrain import Terrain
     t = Terrain(*(np.asarray(a) for a in (terrain.x, terrain.y, terrain.box_lo, terrain.box_hi,
                                           terrain.box_count)))
@@ -663,7 +671,8 @@ _BIPEDAL_GEOM_FN = None
 def bipedal_geometry(qpos: np.ndarray, terrain: Any = None,
                      lidar: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """World-frame drawing geometry of BipedalWalker states ``qpos`` (T, 11), computed with the
-    env's own functions (``bipedal_walker.leg_polygons``, ``_transform``, ``bipedal_terrain.lidar``):
+    env's own functions (``bipedal_walker.leg_polygons``, ``_transform``,
+    ``bipedal_terrain.lidar``):
 
     ``hull`` (T, 5, 2) hull polygon, ``legs`` (T, 4, 4, 2) leg boxes [upper0, lower0, upper1,
     lower1], ``origin`` (T, 2) hull origin (the lidar's), and with a ``terrain`` or the
@@ -707,10 +716,11 @@ def bipedal_geometry(qpos: np.ndarray, terrain: Any = None,
 
 
 def bipedal_view(qpos: np.ndarray, dt_frame: float, width: int, height: int,
-                 view_width: float = BIPEDAL_VIEW_WIDTH) -> tuple[np.ndarray, np.ndarray, float, float]:
+                 view_width: float = BIPEDAL_VIEW_WIDTH
+                 ) -> tuple[np.ndarray, np.ndarray, float, float]:
     """The camera of each frame of ``qpos`` (T, 11): (left (T,), bottom (T,), view width, view
     height) in metres. The view follows the hull origin: it sits 30 % from the left edge, and
-    its height, smoothed over a 1.5 s moving average, 55 % from the bottom; the view height keeps
+    its height, smoothed over a 1.5 s moving average, 62 % from the bottom; the view height keeps
     the pixels square (``view_width * height / width``). World (x, y) is at pixel column
     ``(x - left) / W * width`` and row ``(bottom + H - y) / H * height``."""
     qpos = np.asarray(qpos, np.float64)

@@ -113,21 +113,18 @@ class MjxEnv(Env):
 
     def physics_step(self, data: Any, ctrl: jax.Array,
                      on_substep: Callable[[Any, Any], Any] | None = None, carry: Any = None,
-                     before_substep: Callable[[Any], Any] | None = None, model: Any = None):
+                     model: Any = None):
         """Run ``n_substeps`` physics steps with ``ctrl`` held.
 
-        ``before_substep(data) -> data`` runs before every physics step (e.g. to drive a motor's
-        rotor at its target speed); ``on_substep(data, carry) -> carry`` after every physics step
-        (e.g. to track an event-driven controller's state). ``model`` replaces the env's MJX model
-        for this step (per-env, per-step model values such as motor torque caps).
+        ``on_substep(data, carry) -> carry`` is evaluated after every physics step (e.g. to track
+        an event-driven controller's state). ``model`` replaces the env's MJX model for this step
+        (per-env, per-step model values such as motor torque caps).
         """
         model = self.mjx_model if model is None else model
         data = data.replace(ctrl=ctrl)
 
         def body(c, _):
             d, cc = c
-            if before_substep is not None:
-                d = before_substep(d)
             d = mjx.step(model, d)
             if on_substep is not None:
                 cc = on_substep(d, cc)

@@ -17,11 +17,12 @@ Motors: Box2D drives each joint toward ``speed * sign(a)`` (4 rad/s hips, 6 rad/
 torque cap of ``80 |a|``, as a velocity constraint solved together with the contacts and limits.
 An explicit servo cannot do that (a free shin needs a gain 60x lower than a shin lifting the
 body), so each joint is a motor in MuJoCo's own constraint solver: a *rotor* hinge (huge
-armature) spun at ``speed * sign(a)`` before every substep, and between rotor and limb a *clutch*
-hinge with frictionloss ``80 |a|`` (set per env and step in the model), which holds the limb at
-the rotor's speed unless that takes more torque than the cap. A joint's angle is the sum of its
-rotor and clutch angles; the rotor angle is folded into the clutch before every substep, so the
-clutch hinge carries the joint limit.
+armature) held at ``speed * sign(a)`` by a deadbeat velocity actuator (``kv = armature / dt``),
+and between rotor and limb a *clutch* hinge with frictionloss ``80 |a|`` (set per env and step in
+the model), which holds the limb at the rotor's speed unless that takes more torque than the cap.
+A joint's angle is the sum of its rotor and clutch angles; a fixed tendon over both carries the
+joint limit, and each control step folds the rotor's angle into the clutch first. Everything is
+ordinary model and data (actuators, tendons, frictionloss), so every backend runs it alike.
 
 Physics: 50 Hz env steps, ``substeps`` (default 4) MuJoCo steps of 5 ms each. 5 ms keeps the
 contacts' default time constant (0.02 s) above MuJoCo's 2 dt safety limit and resolves the
@@ -74,6 +75,9 @@ SPEEDS = np.array([SPEED_HIP, SPEED_KNEE, SPEED_HIP, SPEED_KNEE], np.float32)
 EPISODE_STEPS = {False: 1600, True: 2000}
 ROTOR_ARMATURE = 1e4         # kg m^2: the rotor keeps its speed within a substep (dv ~ 1e-5 rad/s)
 JOINTS = ("hip0", "knee0", "hip1", "knee1")
+# Gymnasium creates leg i in {-1, +1} at angle 0.05 i and pybox2d then sets each hip's reference
+# angle to it: Box2D's hip angle (observation, limits) is the geometric angle minus +-0.05.
+REFERENCE_ANGLES = np.array([-0.05, 0.0, 0.05, 0.0])
 # qpos / qvel indices: root (x, z, pitch), then per joint its rotor and clutch hinge (tree order)
 ROTOR_IDX = np.array([3, 5, 7, 9])
 CLUTCH_IDX = ROTOR_IDX + 1
@@ -139,8 +143,8 @@ def mjcf(timestep: float, iterations: int, ls_iterations: int) -> str:
                 f'<joint name="{joint}{side}_rotor" type="hinge" axis="0 -1 0" armature="{ROTOR_ARMATURE}"/>'
                 '<inertial pos="0 0 0" mass="1e-3" diaginertia="1e-6 1e-6 1e-6"/>'
                 f'<body name="{LEG_BODIES[k]}">'
-                f'<joint name="{joint}{side}" type="hinge" axis="0 -1 0" range="{rng[0]} {rng[1]}" '
-                f'frictionloss="{MOTORS_TORQUE}" solreffriction="{2 * timestep} 1"/>'
+                f'<joint name="{joint}{side}" type="hinge" axis="0 -1 0" '
+                f'frictionloss="{MOTORS_TORQUE}" solreffriction="{2 * timestep} 1" solimpfriction="0.998 0.998 0.001"/>'
                 f'{inertial(m, (0.0, -LEG_H / 2), i)}{"".join(geoms)}')
 
     legs = "".join(leg_body(2 * s, LEG_W / 2, True, LEG_DOWN) + leg_body(2 * s + 1, LOWER_W / 2,
@@ -160,6 +164,13 @@ def mjcf(timestep: float, iterations: int, ls_iterations: int) -> str:
                          f'<geom name="vertex{edge_id}" type="sphere" size="{contacts.SKIN}" rgba="0 0 0 0" group="4"/></body>')
             pairs.append(f'<pair geom1="{LEG_BODIES[k]}_e{j}" geom2="vertex{edge_id}"/>')
             edge_id += 1
+    ranges = {j: (lo + ref, hi + ref) for j, (lo, hi), ref in
+              zip(JOINTS, (HIP_RANGE, KNEE_RANGE, HIP_RANGE, KNEE_RANGE), REFERENCE_ANGLES)}
+    tendons = "".join(f'<fixed name="{j}" limited="true" range="{lo:.4f} {hi:.4f}">'
+                      f'<joint joint="{j}_rotor" coef="1"/><joint joint="{j}" coef="1"/></fixed>'
+                      for j, (lo, hi) in ranges.items())
+    motors = "".join(f'<velocity name="{j}" joint="{j}_rotor" kv="{ROTOR_ARMATURE / timestep:.1f}"/>'
+                     for j in JOINTS)
     return f"""<mujoco model="bipedal_walker">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{timestep}" gravity="0 0 -10" iterations="{iterations}" ls_iterations="{ls_iterations}"/>
@@ -182,6 +193,8 @@ def mjcf(timestep: float, iterations: int, ls_iterations: int) -> str:
     {"".join(slots)}
   </worldbody>
   <contact>{"".join(pairs)}</contact>
+  <tendon>{tendons}</tendon>
+  <actuator>{motors}</actuator>
 </mujoco>"""
 
 
@@ -226,9 +239,10 @@ class BipedalWalker(MjxEnv):
     def _reset_qpos() -> np.ndarray:
         """Box2D's post-reset joint angles, the feet at the contact distance above the start pad."""
         qpos = np.zeros(11)
-        qpos[0], qpos[CLUTCH_IDX] = INIT_X, RESET_JOINTS
+        qpos[0], qpos[CLUTCH_IDX] = INIT_X, np.asarray(RESET_JOINTS) + REFERENCE_ANGLES
         feet = np.asarray(leg_polygons(jnp.asarray(qpos, jnp.float32)))[[1, 3]]
-        qpos[1] = bt.TERRAIN_HEIGHT + CONTACT_DISTANCE - float(feet[..., 1].min())
+        # 3 mm inside the contact distance, where the resting contact settles, so both feet touch
+        qpos[1] = bt.TERRAIN_HEIGHT + CONTACT_DISTANCE - 0.003 - float(feet[..., 1].min())
         return qpos
 
     # --- API -----------------------------------------------------------------------------------
@@ -255,7 +269,8 @@ class BipedalWalker(MjxEnv):
                               "bipedal_walker: the action has NaN or inf entries")
         terrain = state.info["terrain"]
         data0 = self._with_slots(state.pipeline_state, terrain)
-        data, _ = self.physics_step(data0, jnp.zeros(0), before_substep=self.rotor_drive(action),
+        target = SPEEDS * jnp.sign(action)
+        data, _ = self.physics_step(fold_rotors(data0, target), target,
                                     model=self.motor_model(action))
         obs, hull_touch = self._observe(data, terrain)
         shaping = self._shaping(data.qpos)
@@ -292,19 +307,6 @@ class BipedalWalker(MjxEnv):
         return self.mjx_model.replace(
             dof_frictionloss=self.mjx_model.dof_frictionloss.at[CLUTCH_IDX].set(cap))
 
-    @staticmethod
-    def rotor_drive(action: jax.Array):
-        """``data -> data`` before a substep: rotors at ``speed * sign(a)``, their angles and the
-        rest of their speed moved into the clutches, so each limb's state is unchanged."""
-        target = SPEEDS * jnp.sign(action)
-
-        def drive(d):
-            q, v = d.qpos, d.qvel
-            q = q.at[CLUTCH_IDX].add(q[ROTOR_IDX]).at[ROTOR_IDX].set(0.0)
-            v = v.at[CLUTCH_IDX].add(v[ROTOR_IDX] - target).at[ROTOR_IDX].set(target)
-            return d.replace(qpos=q, qvel=v)
-        return drive
-
     def _data_at(self, qpos, qvel, terrain):
         # Everything the env reads is computed from qpos / qvel here; mjx.step derives the rest.
         return self._with_slots(self.make_data(qpos, qvel, forward=False), terrain)
@@ -335,7 +337,7 @@ class BipedalWalker(MjxEnv):
         contact = jnp.stack([bt.touches(terrain, polys[k], CONTACT_DISTANCE) for k in (1, 3)])
         hull = _transform(HULL_POLY.astype(np.float32), q[:2], q[2])
         hull_touch = bt.touches(terrain, hull, CONTACT_DISTANCE)
-        joints = joint_angles(q)
+        joints = box2d_joint_angles(q)
         speeds = joint_angles(v) / SPEEDS
         lidar = bt.lidar(terrain, q[:2])
         obs = jnp.concatenate([
@@ -357,9 +359,24 @@ def _transform(local: jax.Array, origin: jax.Array, angle: jax.Array) -> jax.Arr
     return jnp.asarray(local) @ rot.T + origin
 
 
+def fold_rotors(data, target: jax.Array):
+    """Moves each rotor's angle into its clutch and sets the rotor at ``target`` speed, the rest of
+    its speed going to the clutch: the limbs' state is unchanged, the rotors start the step at 0."""
+    q, v = data.qpos, data.qvel
+    q = q.at[CLUTCH_IDX].add(q[ROTOR_IDX]).at[ROTOR_IDX].set(0.0)
+    v = v.at[CLUTCH_IDX].add(v[ROTOR_IDX] - target).at[ROTOR_IDX].set(target)
+    return data.replace(qpos=q, qvel=v)
+
+
 def joint_angles(qpos: jax.Array) -> jax.Array:
-    """[hip0, knee0, hip1, knee1] joint angles (rotor + clutch); with ``qvel``, joint speeds."""
-    return qpos[ROTOR_IDX] + qpos[CLUTCH_IDX]
+    """[hip0, knee0, hip1, knee1] geometric joint angles (rotor + clutch) along the last axis;
+    with ``qvel``, joint speeds."""
+    return qpos[..., ROTOR_IDX] + qpos[..., CLUTCH_IDX]
+
+
+def box2d_joint_angles(qpos: jax.Array) -> jax.Array:
+    """The joint angles as Box2D reports them (geometric minus the reference angles)."""
+    return joint_angles(qpos) - jnp.asarray(REFERENCE_ANGLES, qpos.dtype)
 
 
 def leg_frames(qpos: jax.Array):
