@@ -56,7 +56,7 @@ from walkerjax.envs.wrappers import AutoResetWrapper, EpisodeWrapper, VmapWrappe
 
 PolicyFn = Callable[[State], jax.Array]
 SUMMARY_KEYS = ("episodes", "mean_distance", "std_distance", "mean_speed", "fall_rate",
-                "mean_return", "mean_length_s")
+                "mean_return", "std_return", "mean_length_s")
 _RESERVED = {"reward", "done", "truncation", "alive", "action", "obs", "x0", "qpos", "qvel",
              "qpos0", "foot_heights", "foot_contact", "terrain"}
 
@@ -269,6 +269,7 @@ def summarize(traj: dict[str, np.ndarray], dt: float) -> dict[str, float]:
             "mean_speed": float(np.mean(s["speed"])),
             "fall_rate": float(np.mean(s["fell"])),
             "mean_return": float(np.mean(s["return"])),
+            "std_return": float(np.std(s["return"])),
             "mean_length_s": float(np.mean(s["time"]))}
     if "finished" in traj:     # envs with a finish line (BipedalWalker)
         alive = np.asarray(traj["alive"], np.float64)
