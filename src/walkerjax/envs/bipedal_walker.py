@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import math
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -265,8 +264,11 @@ class BipedalWalker(MjxEnv):
         if action.shape != (self.action_size,):
             raise ValueError(f"bipedal_walker expects an action of shape ({self.action_size},) per "
                              f"env, got {action.shape}; batch envs with jax.vmap or VmapWrapper")
-        action = eqx.error_if(action, ~jnp.all(jnp.isfinite(action)),
-                              "bipedal_walker: the action has NaN or inf entries")
+        if not isinstance(action, jax.core.Tracer) and not np.all(np.isfinite(action)):
+            raise ValueError(f"bipedal_walker: the action has NaN or inf entries: {action}")
+        # Inside jit a non-finite action entry cannot raise without a host callback (which would
+        # also keep the program out of JAX's compilation cache): it acts as 0, a free joint.
+        action = jnp.where(jnp.isfinite(action), action, 0.0)
         terrain = state.info["terrain"]
         data0 = self._with_slots(state.pipeline_state, terrain)
         target = SPEEDS * jnp.sign(action)
