@@ -59,3 +59,56 @@ def test_init_is_identity_before_updates():
     assert float(stats.count) == 0.0
     x = jnp.array([0.5, -2.0, 20.0, 0.0])
     np.testing.assert_allclose(nz.normalize(stats, x), [0.5, -2.0, 10.0, 0.0], rtol=1e-6)
+
+
+def test_scale_divides_by_std_without_centring():
+    stats = nz.update(nz.init(1), jnp.asarray([[1.0], [3.0], [5.0], [7.0]]))   # mean 4, var 5
+    x = jnp.asarray([[2.0, -20.0], [0.0, 40.0]])
+    np.testing.assert_allclose(nz.scale(stats, x, clip=5.0),
+                               np.clip(np.asarray(x) / np.sqrt(5.0 + 1e-8), -5, 5), rtol=1e-6)
+
+
+def _vecnormalize_reference(rewards, dones, gamma, clip, chunk):
+    """SB3 VecNormalize's reward path in numpy (float64), with the running variance updated once
+    per ``chunk`` steps (a rollout) from all the discounted returns seen so far."""
+    ret = np.zeros(rewards.shape[1])
+    seen, out, after = [], [], []
+    for start in range(0, len(rewards), chunk):
+        for r, d in zip(rewards[start:start + chunk], dones[start:start + chunk]):
+            ret = ret * gamma + r
+            seen.append(ret.copy())
+            ret = np.where(d > 0, 0.0, ret)
+        var = np.var(np.concatenate(seen))
+        out.append(np.clip(rewards[start:start + chunk] / np.sqrt(var + 1e-8), -clip, clip))
+        after.append((ret.copy(), np.mean(np.concatenate(seen)), var, len(np.concatenate(seen))))
+    return np.concatenate(out), after
+
+
+def test_normalize_rewards_matches_a_numpy_vecnormalize():
+    rng = np.random.default_rng(3)
+    steps, envs, chunk, gamma, clip = 24, 5, 8, 0.9, 3.0
+    rewards = rng.normal(0.5, 1.0, size=(steps, envs))
+    rewards[5, 2] = 40.0                                  # a spike beyond the clip
+    dones = (rng.uniform(size=(steps, envs)) < 0.15).astype(float)
+    dones[7, :] = 1.0                                     # all episodes end with the 1st rollout
+    ref, after = _vecnormalize_reference(rewards, dones, gamma, clip, chunk)
+    assert dones.sum() > envs + 3                         # several mid-rollout episode ends too
+
+    stats, returns = nz.init(1), jnp.zeros(envs)
+    fn = jax.jit(nz.normalize_rewards)
+    got = []
+    for i, start in enumerate(range(0, steps, chunk)):
+        sl = slice(start, start + chunk)
+        stats, returns, norm = fn(stats, returns, jnp.asarray(rewards[sl], jnp.float32),
+                                  jnp.asarray(dones[sl], jnp.float32), gamma, clip)
+        ret_ref, mean_ref, var_ref, count_ref = after[i]
+        np.testing.assert_allclose(returns, ret_ref, rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(stats.mean, [mean_ref], rtol=1e-5)
+        np.testing.assert_allclose(stats.var, [var_ref], rtol=1e-5)
+        assert float(stats.count) == count_ref
+        if i == 0:                                        # every env was done at step 7
+            assert np.all(np.asarray(returns) == 0.0)
+        got.append(np.asarray(norm))
+    got = np.concatenate(got)
+    np.testing.assert_allclose(got, ref, rtol=1e-5, atol=1e-6)
+    assert got[5, 2] == clip and np.abs(got).max() == clip
