@@ -1,5 +1,5 @@
 """End-to-end training: determinism, sweep == single runs, static-axis grouping, metric sanity,
-behaviour cloning, TRPO, checkpoints and resume.
+behaviour cloning, TRPO, checkpoints and resume and the clip-epsilon schedule.
 
 Compiling an MJX training program costs 20-70 s on CPU, so every test here uses one tiny static
 configuration (``TINY``) or a one-field variant of it, through module-scoped fixtures; the
@@ -7,7 +7,8 @@ persistent compilation cache (``tests/conftest.py``) shares the compiled program
 fixtures and with ``tests/test_cli_train.py``, which sets the same fields on the command line.
 Compiled programs: PPO init + segment (shared by every PPO ``train`` call; the BC-seeded init is
 the same program as ``algo="bc"``), the 2-job vmapped sweep program of ``TINY`` (shared with the
-CLI sweep) and of its ``policy_hidden=(8,)`` variant, BC init, TRPO init + segment.
+CLI sweep) and of its ``policy_hidden=(8,)`` variant, BC init, TRPO init + segment, and
+``_ppo_update`` alone.
 """
 
 from __future__ import annotations
@@ -18,14 +19,19 @@ import math
 import shutil
 from pathlib import Path
 
+import equinox as eqx
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from walkerjax import checkpoint as ckpt
+from walkerjax import training
+from walkerjax.algos.ppo import PPOBatch
 from walkerjax.config import TrainConfig, from_dict
 from walkerjax.sweep import sweep
 from walkerjax.train import load_run, train
+from walkerjax.training import Program, TrainState
 
 # Keep in sync with tests/test_cli_train.py (same static config -> same compiled programs).
 TINY = dict(env="passive_walker", algo="ppo", total_steps=1024, num_envs=8, rollout_length=8,
@@ -38,7 +44,7 @@ ITERS = 16                     # 1024 steps / (8 envs x 8 steps), in 2 segments 
 EPISODE_STEPS = 50             # 1 s at 50 Hz control (long enough for BC data to hold steps)
 METRIC_KEYS = ("env_steps", "episode_return", "episode_length", "episode_distance",
                "policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction",
-               "imitation_loss", "imitation_weight", "ent_coef", "learning_rate",
+               "imitation_loss", "imitation_weight", "ent_coef", "clip_eps", "learning_rate",
                "rollout_reward", "episodes_completed")
 RUN_FILES = ("config.json", "run_info.json", "metrics.csv", "learning_curve.png", "result.json")
 
@@ -187,6 +193,7 @@ def test_metrics_follow_the_schedules(base_run):
     np.testing.assert_allclose(m["learning_rate"], 3e-4 * 0.5 * (1 + np.cos(np.pi * progress)),
                                rtol=1e-5, atol=1e-9)
     np.testing.assert_allclose(m["ent_coef"], 1e-3, rtol=1e-6)        # constant schedule
+    np.testing.assert_array_equal(m["clip_eps"], np.float32(0.2))       # constant schedule
     # PPO's approximate KL ((r - 1) - log r >= 0) stays small on these tiny updates
     assert np.all(np.isfinite(m["approx_kl"]))
     assert np.all(m["approx_kl"] >= -1e-6) and np.all(m["approx_kl"] < 0.02)
@@ -322,3 +329,34 @@ def test_resume_of_a_finished_run_recomputes_nothing(base_run, run_dir, tmp_path
     assert_trees_equal(again.params, base_run.params)
     assert_metrics_equal(again.metrics, base_run.metrics)
     assert json.loads((copy / "result.json").read_text())["env_steps"] == 1024
+
+
+# --- (h) clip schedule ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("kind", ["linear", "cosine"])
+def test_ppo_receives_the_scheduled_clip_eps(kind, monkeypatch):
+    seen_by_loss = training.ppo_loss
+
+    def spy(*args, clip_eps, **kwargs):       # reports the clip epsilon the PPO loss was given
+        loss, metrics = seen_by_loss(*args, clip_eps=clip_eps, **kwargs)
+        return loss, dict(metrics, loss_clip_eps=clip_eps)
+
+    monkeypatch.setattr(training, "ppo_loss", spy)
+    program = Program(BASE.replace(clip_schedule=kind, clip_eps=0.3, clip_eps_final=0.1))
+    hp = program.config.hparams()
+    policy, value = (eqx.filter(m, eqx.is_array)
+                     for m in program._make_networks(jax.random.PRNGKey(0)))
+    opt_state = training._adam(hp.max_grad_norm, hp.learning_rate).init((policy, value))
+    ts = TrainState(policy, value, opt_state, *[None] * (len(TrainState._fields) - 3))
+    n, k = BASE.batch_size, jax.random.split(jax.random.PRNGKey(1), 4)
+    batch = PPOBatch(jax.random.normal(k[0], (n, 11)), jax.random.normal(k[1], (n, 3)),
+                     jax.random.normal(k[2], (n,)) - 3, jax.random.normal(k[3], (n,)),
+                     jnp.zeros(n), jnp.zeros((n, 3)))
+    update = jax.jit(lambda p: program._ppo_update(ts, batch, hp, hp.learning_rate, p, k[0])[1])
+    for p, closed_form in ((0.0, 0.3), (0.5, 0.2), (1.0, 0.1)):   # start, middle, end
+        if kind == "cosine":
+            closed_form = 0.1 + (0.3 - 0.1) * 0.5 * (1 + math.cos(math.pi * p))
+        m = update(jnp.float32(p))
+        np.testing.assert_allclose(m["loss_clip_eps"], closed_form, rtol=1e-6, err_msg=str(p))
+        np.testing.assert_allclose(m["clip_eps"], closed_form, rtol=1e-6, err_msg=str(p))

@@ -28,8 +28,7 @@ from walkerjax.algos.bc import BC_LOSSES
 from walkerjax.networks import ARCHITECTURES
 
 ALGOS = ("ppo", "trpo", "bc")
-LR_SCHEDULES = ("constant", "linear", "cosine")
-ENT_SCHEDULES = ("constant", "linear", "cosine")
+LR_SCHEDULES = ENT_SCHEDULES = CLIP_SCHEDULES = ("constant", "linear", "cosine")
 BETA_SCHEDULES = ("linear", "exponential")
 
 
@@ -38,6 +37,7 @@ class HParams(NamedTuple):
 
     learning_rate: Any
     clip_eps: Any
+    clip_eps_final: Any
     vf_coef: Any
     ent_coef: Any
     ent_coef_final: Any
@@ -86,6 +86,7 @@ class TrainConfig:
     # --- schedules (static kinds) --------------------------------------------------------------------
     lr_schedule: str = "constant"
     ent_schedule: str = "constant"           # entropy coefficient from ent_coef to ent_coef_final
+    clip_schedule: str = "constant"          # PPO clip epsilon from clip_eps to clip_eps_final
     beta_schedule: str = "linear"
     # --- TRPO (static) -------------------------------------------------------------------------------
     cg_iters: int = 10
@@ -100,6 +101,7 @@ class TrainConfig:
     # --- numeric hyperparameters (traced; see HParams) -------------------------------------------------
     learning_rate: float = 3e-4
     clip_eps: float = 0.2
+    clip_eps_final: float = 0.0              # clip epsilon at the end of a linear / cosine clip_schedule
     vf_coef: float = 0.5
     ent_coef: float = 1e-3
     ent_coef_final: float = 1e-3
@@ -173,7 +175,8 @@ class TrainConfig:
         if self.arch not in ARCHITECTURES:
             bad("arch", f"choose one of {sorted(ARCHITECTURES)}")
         for f, options in (("lr_schedule", LR_SCHEDULES), ("ent_schedule", ENT_SCHEDULES),
-                           ("beta_schedule", BETA_SCHEDULES), ("bc_loss", BC_LOSSES)):
+                           ("clip_schedule", CLIP_SCHEDULES), ("beta_schedule", BETA_SCHEDULES),
+                           ("bc_loss", BC_LOSSES)):
             if getattr(self, f) not in options:
                 bad(f, f"choose one of {options}")
         for f in ("num_envs", "rollout_length", "epochs", "minibatches", "segments", "cg_iters",
@@ -197,7 +200,7 @@ class TrainConfig:
         for f in positive:
             if not getattr(self, f) > 0:
                 bad(f, "must be > 0")
-        for f in ("vf_coef", "ent_coef", "ent_coef_final", "beta0", "cg_damping"):
+        for f in ("vf_coef", "ent_coef", "ent_coef_final", "clip_eps_final", "beta0", "cg_damping"):
             if not getattr(self, f) >= 0:
                 bad(f, "must be >= 0")
         for f in ("gamma", "gae_lambda"):

@@ -283,12 +283,13 @@ class Program:
     def _ppo_update(self, ts, batch: PPOBatch, hp, lr, progress, key):
         c = self.config
         ent = schedule(c.ent_schedule, hp.ent_coef, hp.ent_coef_final, progress)
+        clip = schedule(c.clip_schedule, hp.clip_eps, hp.clip_eps_final, progress)
         beta = imitation_weight(c.beta_schedule, hp.beta0, hp.beta_decay, progress)
         tx = _adam(hp.max_grad_norm, lr)
 
         def loss_fn(params, mb, k):
             pol, val = params
-            return ppo_loss(self.policy(pol), self.value(val), mb, k, clip_eps=hp.clip_eps,
+            return ppo_loss(self.policy(pol), self.value(val), mb, k, clip_eps=clip,
                             vf_coef=hp.vf_coef, ent_coef=ent, imitation_coef=beta,
                             normalize_advantage=c.normalize_advantage)
 
@@ -299,7 +300,7 @@ class Program:
         (params, opt_state), m = jax.lax.scan(epoch, ((ts.policy, ts.value), ts.opt_state),
                                               jax.random.split(key, c.epochs))
         metrics = jax.tree.map(jnp.mean, m)
-        metrics.update(imitation_weight=beta, ent_coef=ent)
+        metrics.update(imitation_weight=beta, ent_coef=ent, clip_eps=clip)
         return ts._replace(policy=params[0], value=params[1], opt_state=opt_state), metrics
 
     def _trpo_update(self, ts, batch: PPOBatch, hp, lr, key):
