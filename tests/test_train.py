@@ -1,5 +1,6 @@
 """End-to-end training: determinism, sweep == single runs, static-axis grouping, metric sanity,
-behaviour cloning, TRPO, checkpoints and resume and the clip-epsilon schedule.
+behaviour cloning, TRPO, checkpoints and resume, the clip-epsilon schedule and 64-bit step
+counts.
 
 Compiling an MJX training program costs 20-70 s on CPU, so every test here uses one tiny static
 configuration (``TINY``) or a one-field variant of it, through module-scoped fixtures; the
@@ -194,6 +195,7 @@ def test_metrics_follow_the_schedules(base_run):
                                rtol=1e-5, atol=1e-9)
     np.testing.assert_allclose(m["ent_coef"], 1e-3, rtol=1e-6)        # constant schedule
     np.testing.assert_array_equal(m["clip_eps"], np.float32(0.2))       # constant schedule
+    assert m["env_steps"].dtype == np.int64 and "iteration" not in m
     # PPO's approximate KL ((r - 1) - log r >= 0) stays small on these tiny updates
     assert np.all(np.isfinite(m["approx_kl"]))
     assert np.all(m["approx_kl"] >= -1e-6) and np.all(m["approx_kl"] < 0.02)
@@ -331,7 +333,7 @@ def test_resume_of_a_finished_run_recomputes_nothing(base_run, run_dir, tmp_path
     assert json.loads((copy / "result.json").read_text())["env_steps"] == 1024
 
 
-# --- (h) clip schedule ---------------------------------------------------------------------------
+# --- (h) clip schedule, step counters -----------------------------------------------------------
 
 
 @pytest.mark.parametrize("kind", ["linear", "cosine"])
@@ -360,3 +362,20 @@ def test_ppo_receives_the_scheduled_clip_eps(kind, monkeypatch):
         m = update(jnp.float32(p))
         np.testing.assert_allclose(m["loss_clip_eps"], closed_form, rtol=1e-6, err_msg=str(p))
         np.testing.assert_allclose(m["clip_eps"], closed_form, rtol=1e-6, err_msg=str(p))
+
+
+def test_env_steps_stay_exact_past_2_31(base_run):
+    """The program counts iterations (int32); env steps are int64 on the host: a state 1e11 env
+    steps in (an int32 step count wraps at 2^31 = 2.1e9) reports them exactly."""
+    program = base_run.program
+    hp = program.config.hparams()
+    state, _ = jax.jit(program.init)(jax.random.PRNGKey(0), hp)
+    per_seg = program.iterations_per_segment
+    big = 100_000_000_000 // BASE.batch_size - per_seg
+    state = state._replace(iteration=jnp.asarray(big, jnp.int32))
+    _, m = jax.jit(program.run_segment)(state, hp)
+    m = program.with_env_steps(jax.device_get(m))
+    assert m["env_steps"].dtype == np.int64
+    np.testing.assert_array_equal(m["env_steps"],
+                                  (big + 1 + np.arange(per_seg, dtype=np.int64)) * BASE.batch_size)
+    assert m["env_steps"][-1] == 100_000_000_000 and m["env_steps"][0] > 2**31

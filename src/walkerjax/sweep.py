@@ -199,6 +199,7 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
                 t = time.perf_counter()
                 state, m = seg(state, hps)
                 m = {k: v[:len(chunk)] for k, v in _to_host(m).items()}   # padding dropped here
+                m = program.with_env_steps(m)
                 dt = time.perf_counter() - t
                 run_s += dt
                 steps = program.iterations_per_segment * c0.batch_size * len(chunk)

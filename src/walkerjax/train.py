@@ -23,7 +23,7 @@ class TrainResult:
 
     ``params`` holds ``policy``, ``value`` (array leaves; rebuild with ``program.policy(...)``) and
     ``obs_stats`` (the observation normaliser); ``metrics`` maps names to per-iteration numpy
-    arrays (``env_steps``, ``episode_return``, losses, ...); ``bc_metrics`` the behaviour-cloning
+    arrays (``env_steps`` as int64, ``episode_return``, losses, ...); ``bc_metrics`` the behaviour-cloning
     curves and held-out R^2 when BC ran. ``compile_seconds`` is the ahead-of-time compile time of
     the init and segment programs; ``steps_per_second`` the steady-state env steps per second
     (segments after the first, wall clock, compile excluded).
@@ -92,7 +92,7 @@ def train(config: TrainConfig, *, progress: bool | None = None,
     for seg in range(start_segment, c.num_segments):
         t0 = time.perf_counter()
         state, metrics = segment(state, hp)
-        metrics = jax.device_get(metrics)
+        metrics = program.with_env_steps(jax.device_get(metrics))
         dt = time.perf_counter() - t0
         steps = program.iterations_per_segment * c.batch_size
         if seg > start_segment or c.num_segments == 1:

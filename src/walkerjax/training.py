@@ -17,6 +17,7 @@ from typing import Any, NamedTuple
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
 
 from walkerjax import normalization
@@ -36,7 +37,7 @@ class TrainState(NamedTuple):
     obs_stats: normalization.RunningStats
     env_state: Any                 # batched env State
     key: jax.Array
-    iteration: jax.Array           # completed training iterations
+    iteration: jax.Array           # completed training iterations (int32; env steps: with_env_steps)
     episode: dict                  # latest mean return / length / distance of completed episodes
 
 
@@ -273,12 +274,20 @@ class Program:
         episode = self._episode_stats(ts, traj)
         ts = ts._replace(key=key, obs_stats=obs_stats, iteration=ts.iteration + 1, episode=episode)
         metrics = dict(upd_metrics,
-                       env_steps=ts.iteration * c.batch_size,
+                       iteration=ts.iteration,      # -> env_steps on the host (with_env_steps)
                        episode_return=episode["return"], episode_length=episode["length"],
                        episode_distance=episode["distance"],
                        rollout_reward=jnp.mean(traj.reward), learning_rate=lr,
                        episodes_completed=jnp.sum(traj.done))
         return ts, metrics
+
+    def with_env_steps(self, metrics: dict) -> dict:
+        """Host (numpy) metrics with the program's int32 ``iteration`` count replaced, in place,
+        by ``env_steps`` as int64: exact far beyond 2^31 steps (int32 inside the program would
+        wrap there, float32 would round)."""
+        return {("env_steps" if k == "iteration" else k):
+                (np.asarray(v, np.int64) * self.config.batch_size if k == "iteration" else v)
+                for k, v in metrics.items()}
 
     def _ppo_update(self, ts, batch: PPOBatch, hp, lr, progress, key):
         c = self.config
