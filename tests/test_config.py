@@ -58,6 +58,7 @@ def test_defaults_validate():
     (dict(learning_rate="fast"), "learning_rate", "'fast'", "number"),
     (dict(clip_schedule="step"), "clip_schedule", "'step'", "'cosine'"),
     (dict(clip_eps_final=-0.1), "clip_eps_final", "-0.1", ">= 0"),
+    (dict(reward_clip=0.0), "reward_clip", "0.0", "> 0"),
 ])
 def test_invalid_values_name_field_value_and_allowed(changes, field, value_text, allowed):
     cfg = TrainConfig(**changes)
@@ -151,7 +152,8 @@ def test_bad_files(tmp_path):
 
 def test_config_dict_round_trip():
     cfg = TrainConfig(policy_hidden=(8, 8), env_overrides={"ctrl_hz": 100}, episode_seconds=2.0,
-                      out_dir="runs/x", clip_schedule="cosine", clip_eps_final=0.05)
+                      out_dir="runs/x", normalize_reward=True,
+                      clip_schedule="cosine", clip_eps_final=0.05, reward_clip=5.0)
     back = from_dict(json.loads(json.dumps(cfg.to_dict())))
     assert back == cfg
     assert back.policy_hidden == (8, 8)
@@ -164,7 +166,7 @@ def test_apply_overrides_coerces_types():
         "learning_rate=1", "gamma = 0.95", "num_envs=64", "rollout_length=16.0",
         "policy_hidden=32", "value_hidden=(64, 64)", "normalize_obs=False", "bc_init=true",
         "squash=0", "algo=trpo", "env.ctrl_hz=100", "out_dir=runs/a=b",
-        "clip_schedule=linear", "clip_eps_final=0"])
+        "normalize_reward=yes", "clip_schedule=linear", "clip_eps_final=0"])
     assert cfg.learning_rate == 1.0 and isinstance(cfg.learning_rate, float)
     assert cfg.gamma == 0.95
     assert cfg.num_envs == 64 and cfg.rollout_length == 16 and isinstance(cfg.rollout_length, int)
@@ -173,7 +175,7 @@ def test_apply_overrides_coerces_types():
     assert cfg.algo == "trpo"
     assert dict(cfg.env_overrides) == {"reset_noise": 0.01, "ctrl_hz": 100}
     assert cfg.out_dir == "runs/a=b"
-    assert cfg.clip_schedule == "linear"
+    assert cfg.normalize_reward is True and cfg.clip_schedule == "linear"
     assert cfg.clip_eps_final == 0.0 and isinstance(cfg.clip_eps_final, float)
     assert base == TrainConfig(env_overrides={"reset_noise": 0.01})   # base unchanged
     cfg.validate()
@@ -205,7 +207,7 @@ def test_override_then_validate_names_the_field():
 def test_static_key_ignores_seed_numeric_and_output_fields():
     base = TrainConfig(env_overrides={"ctrl_hz": 100})
     same = base.replace(seed=3, learning_rate=1e-5, gamma=0.9, beta0=1.0, max_kl=0.05,
-                        reward_scale=2.0, clip_eps_final=0.1,
+                        reward_scale=2.0, reward_clip=5.0, clip_eps_final=0.1,
                         out_dir="elsewhere", checkpoint=False)
     assert base.static_key() == same.static_key()
     assert hash(base.static_key()) == hash(same.static_key())
@@ -216,7 +218,8 @@ def test_static_key_ignores_seed_numeric_and_output_fields():
     dict(arch="small"), dict(policy_hidden=(16, 16)), dict(value_hidden=(16,)),
     dict(num_envs=128), dict(rollout_length=16), dict(algo="trpo"), dict(lr_schedule="cosine"),
     dict(env="go1"), dict(env_overrides={"ctrl_hz": 200}), dict(episode_seconds=1.0),
-    dict(bc_init=True), dict(segments=5), dict(clip_schedule="linear"),
+    dict(bc_init=True), dict(segments=5), dict(normalize_reward=True),
+    dict(clip_schedule="linear"),
 ])
 def test_static_key_differs_for_static_changes(changes):
     base = TrainConfig(env_overrides={"ctrl_hz": 100})
@@ -225,7 +228,7 @@ def test_static_key_differs_for_static_changes(changes):
 
 def test_hparams_hold_the_numeric_fields():
     cfg = TrainConfig(learning_rate=1e-3, gamma=0.97, beta0=0.7, max_kl=0.02, reward_scale=3.0,
-                      clip_eps_final=0.05)
+                      clip_eps_final=0.05, reward_clip=4.0)
     hp = cfg.hparams()
     assert isinstance(hp, HParams) and hp._fields == NUMERIC_FIELDS
     for f in NUMERIC_FIELDS:
@@ -233,7 +236,7 @@ def test_hparams_hold_the_numeric_fields():
         assert v.shape == () and v.dtype == jnp.float32, f
         assert float(v) == np.float32(getattr(cfg, f)), f
     assert float(hp.learning_rate) == np.float32(1e-3) and float(hp.max_kl) == np.float32(0.02)
-    assert float(hp.clip_eps_final) == np.float32(0.05)
+    assert float(hp.clip_eps_final) == np.float32(0.05) and float(hp.reward_clip) == 4.0
     fields = {f.name: f for f in dataclasses.fields(TrainConfig)}
     for f in NUMERIC_FIELDS:                 # all numeric fields are float config fields
         assert isinstance(fields[f].default, float), f

@@ -1,6 +1,6 @@
 """End-to-end training: determinism, sweep == single runs, static-axis grouping, metric sanity,
-behaviour cloning, TRPO, checkpoints and resume, the clip-epsilon schedule and 64-bit step
-counts.
+behaviour cloning, TRPO, checkpoints and resume, reward normalisation, the clip-epsilon schedule
+and 64-bit step counts.
 
 Compiling an MJX training program costs 20-70 s on CPU, so every test here uses one tiny static
 configuration (``TINY``) or a one-field variant of it, through module-scoped fixtures; the
@@ -8,8 +8,8 @@ persistent compilation cache (``tests/conftest.py``) shares the compiled program
 fixtures and with ``tests/test_cli_train.py``, which sets the same fields on the command line.
 Compiled programs: PPO init + segment (shared by every PPO ``train`` call; the BC-seeded init is
 the same program as ``algo="bc"``), the 2-job vmapped sweep program of ``TINY`` (shared with the
-CLI sweep) and of its ``policy_hidden=(8,)`` variant, BC init, TRPO init + segment, and
-``_ppo_update`` alone.
+CLI sweep) and of its ``policy_hidden=(8,)`` variant, BC init, TRPO init + segment,
+reward-normalised PPO (``NORM``) init + segment, and ``_ppo_update`` alone.
 """
 
 from __future__ import annotations
@@ -27,12 +27,12 @@ import numpy as np
 import pytest
 
 from walkerjax import checkpoint as ckpt
-from walkerjax import training
+from walkerjax import normalization, training
 from walkerjax.algos.ppo import PPOBatch
 from walkerjax.config import TrainConfig, from_dict
 from walkerjax.sweep import sweep
 from walkerjax.train import load_run, train
-from walkerjax.training import Program, TrainState
+from walkerjax.training import PARAM_KEYS, Program, TrainState
 
 # Keep in sync with tests/test_cli_train.py (same static config -> same compiled programs).
 TINY = dict(env="passive_walker", algo="ppo", total_steps=1024, num_envs=8, rollout_length=8,
@@ -287,7 +287,7 @@ def test_run_dir_contents(base_run, run_dir):
 def test_load_run_restores_the_final_params(base_run, run_dir):
     program, params = load_run(run_dir)
     assert program.config.static_key() == base_run.config.static_key()
-    assert set(params) == {"policy", "value", "obs_stats"}
+    assert set(params) == set(PARAM_KEYS)
     assert_trees_equal(params, base_run.params)
 
 
@@ -333,7 +333,45 @@ def test_resume_of_a_finished_run_recomputes_nothing(base_run, run_dir, tmp_path
     assert json.loads((copy / "result.json").read_text())["env_steps"] == 1024
 
 
-# --- (h) clip schedule, step counters -----------------------------------------------------------
+def test_load_run_of_a_run_saved_without_reward_stats(base_run, run_dir, tmp_path):
+    """Run directories written before the reward normaliser existed load with fresh statistics."""
+    old = ("policy", "value", "obs_stats")
+    (tmp_path / "config.json").write_text((run_dir / "config.json").read_text())
+    ckpt.save_params(tmp_path, {k: base_run.params[k] for k in old})
+    _, params = load_run(tmp_path)
+    assert set(params) == set(PARAM_KEYS)
+    assert_trees_equal({k: params[k] for k in old}, {k: base_run.params[k] for k in old})
+    assert_trees_equal(params["reward_stats"], normalization.init(1))
+
+
+# --- (h) reward normalisation, clip schedule, step counters -------------------------------------
+NORM = BASE.replace(normalize_reward=True)
+
+
+@pytest.fixture(scope="module")
+def norm_run():
+    """Reward-normalised PPO."""
+    return train(NORM, progress=False)
+
+
+def test_reward_normalisation_keeps_raw_episode_metrics(norm_run, base_run):
+    m, stats = norm_run.metrics, norm_run.params["reward_stats"]
+    assert float(stats.count) == ITERS * BASE.batch_size and stats.var.shape == (1,)
+    assert m["return_std"].shape == (ITERS,) and np.all(m["return_std"] > 0)
+    np.testing.assert_allclose(m["return_std"][-1], np.sqrt(stats.var[0]), rtol=1e-6)
+    assert "return_std" not in base_run.metrics
+    # the first rollout precedes any update: the same as without normalisation, in raw reward
+    np.testing.assert_allclose(m["rollout_reward"][0], base_run.metrics["rollout_reward"][0],
+                               rtol=1e-6)
+    # episode returns stay raw: the walker's reward (forward progress per step) sums to the
+    # distance walked, while dividing by the return std would scale it by far from 1
+    ok = np.isfinite(m["episode_return"])
+    assert ok.sum() >= ITERS // 2
+    np.testing.assert_allclose(m["episode_return"][ok], m["episode_distance"][ok], rtol=1e-3,
+                               atol=1e-4)
+    assert np.all(np.abs(np.log(m["return_std"])) > np.log(2))
+    # the learner saw other rewards: other value targets
+    assert not np.allclose(m["value_loss"], base_run.metrics["value_loss"], rtol=1e-2)
 
 
 @pytest.mark.parametrize("kind", ["linear", "cosine"])

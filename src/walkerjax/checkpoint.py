@@ -64,7 +64,11 @@ def save_params(out: Path, params: Any) -> Path:
     return path
 
 
-def load_params(out: Path, like: Any) -> Any:
+def load_params(out: Path, like: dict) -> dict:
+    """The saved params in the structure of ``like``, a dict: only the entries the run saved (an
+    older run may lack newer ones)."""
+    path = (Path(out) / "params").resolve()
     with ocp.StandardCheckpointer() as c:
-        restored = c.restore((Path(out) / "params").resolve(), _drop_empty(like))
+        like = {k: v for k, v in like.items() if k in c.metadata(path).item_metadata}
+        restored = c.restore(path, _drop_empty(like))
     return _fill_empty(restored, like)

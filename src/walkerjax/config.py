@@ -3,8 +3,8 @@
 ``TrainConfig`` holds everything a run needs. Its fields fall in two groups:
 
 * **static** fields change array shapes or the program (env, backend, algorithm, num_envs, rollout
-  length, epochs, minibatches, network sizes, schedules' kinds). A different value means a
-  different compiled program.
+  length, epochs, minibatches, network sizes, schedules' kinds, reward normalisation). A
+  different value means a different compiled program.
 * **numeric** fields (``NUMERIC_FIELDS``: learning rate, clip epsilon, coefficients, gamma,
   lambda, beta0, max KL, ...) become a :class:`HParams` pytree of arrays that the compiled training
   program takes as an *argument*, so ``jax.vmap`` runs many of them (and many seeds) at once.
@@ -45,6 +45,7 @@ class HParams(NamedTuple):
     gae_lambda: Any
     max_grad_norm: Any
     reward_scale: Any
+    reward_clip: Any
     beta0: Any
     beta_decay: Any
     max_kl: Any
@@ -83,6 +84,7 @@ class TrainConfig:
     init_std: float = 0.5
     normalize_obs: bool = True
     normalize_advantage: bool = True
+    normalize_reward: bool = False           # divide rewards by a running discounted-return std (SB3 VecNormalize)
     # --- schedules (static kinds) --------------------------------------------------------------------
     lr_schedule: str = "constant"
     ent_schedule: str = "constant"           # entropy coefficient from ent_coef to ent_coef_final
@@ -108,7 +110,8 @@ class TrainConfig:
     gamma: float = 0.99
     gae_lambda: float = 0.95
     max_grad_norm: float = 0.5
-    reward_scale: float = 1.0
+    reward_scale: float = 1.0                # multiplies the learner's (normalised, when normalize_reward) reward
+    reward_clip: float = 10.0                # normalize_reward: normalised rewards are clipped to +-reward_clip
     beta0: float = 0.0                       # imitation weight at the start (0: no imitation term)
     beta_decay: float = 0.5                  # linear: fraction of training until beta = 0; exponential: e-folding fraction
     max_kl: float = 0.01
@@ -195,8 +198,8 @@ class TrainConfig:
             v = getattr(self, f)
             if v is None or isinstance(v, (str, bytes)):
                 bad(f, "must be a number")
-        positive = ("learning_rate", "clip_eps", "max_grad_norm", "reward_scale", "max_kl",
-                    "bc_learning_rate", "init_std", "beta_decay")
+        positive = ("learning_rate", "clip_eps", "max_grad_norm", "reward_scale", "reward_clip",
+                    "max_kl", "bc_learning_rate", "init_std", "beta_decay")
         for f in positive:
             if not getattr(self, f) > 0:
                 bad(f, "must be > 0")

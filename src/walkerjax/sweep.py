@@ -140,7 +140,7 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
     to a multiple of the device count, so a ``chunk_size`` that is a multiple of it wastes no
     work. ``job_slice=(i, n)`` runs only the i-th of n contiguous blocks of the grid's jobs
     (see :func:`slice_jobs`); the result then holds only those jobs' rows. ``keep_params`` keeps
-    each job's final policy, value and normaliser (``SweepResult.params``, in row order) for
+    each job's final policy, value and normalisers (``SweepResult.params``, in row order) for
     evaluation with ``Program(result.configs[j]).act``.
 
     Several devices on one host: ``devices=None`` (the default) uses all of
@@ -213,8 +213,7 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
                                     "episode_distance": float(np.nanmean(m["episode_distance"][:, -1])),
                                     "steps_per_second": steps / dt})
             full = {k: np.concatenate([h[k] for h in history], axis=1) for k in history[0]}
-            final = _to_host({"policy": state.policy, "value": state.value,
-                              "obs_stats": state.obs_stats}) if keep_params else None
+            final = _to_host(program.params(state)) if keep_params else None
             for j, job in enumerate(chunk):
                 per_job_metrics[job] = {k: v[j] for k, v in full.items()}
                 if keep_params:

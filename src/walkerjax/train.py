@@ -11,7 +11,7 @@ from typing import Any, Callable
 import jax
 import numpy as np
 
-from walkerjax import checkpoint as ckpt
+from walkerjax import checkpoint as ckpt, normalization
 from walkerjax.config import TrainConfig
 from walkerjax.reporting import ProgressPrinter, run_info, write_metrics_csv
 from walkerjax.training import Program, TrainState
@@ -21,9 +21,10 @@ from walkerjax.training import Program, TrainState
 class TrainResult:
     """What a run returns.
 
-    ``params`` holds ``policy``, ``value`` (array leaves; rebuild with ``program.policy(...)``) and
-    ``obs_stats`` (the observation normaliser); ``metrics`` maps names to per-iteration numpy
-    arrays (``env_steps`` as int64, ``episode_return``, losses, ...); ``bc_metrics`` the behaviour-cloning
+    ``params`` holds ``policy``, ``value`` (array leaves; rebuild with ``program.policy(...)``),
+    ``obs_stats`` and ``reward_stats`` (the observation and return normalisers); ``metrics`` maps
+    names to per-iteration numpy arrays (``env_steps`` as int64, ``episode_return`` in raw reward,
+    losses, ...); ``bc_metrics`` the behaviour-cloning
     curves and held-out R^2 when BC ran. ``compile_seconds`` is the ahead-of-time compile time of
     the init and segment programs; ``steps_per_second`` the steady-state env steps per second
     (segments after the first, wall clock, compile excluded).
@@ -141,7 +142,7 @@ def _load_history(out: Path, iterations: int) -> list[dict]:
 
 
 def _finish(program, state: TrainState, metrics, bc_metrics, compile_s, sps, t_start, out):
-    params = {"policy": state.policy, "value": state.value, "obs_stats": state.obs_stats}
+    params = program.params(state)
     result = TrainResult(program.config, params, metrics, bc_metrics, compile_s, sps,
                          time.perf_counter() - t_start, program)
     if out:
@@ -163,7 +164,8 @@ def _finish(program, state: TrainState, metrics, bc_metrics, compile_s, sps, t_s
 
 
 def load_run(run_dir: str | Path) -> tuple[Program, dict]:
-    """The program and final parameters of a finished ``train`` run directory."""
+    """The program and final parameters (:data:`walkerjax.training.PARAM_KEYS`) of a finished
+    ``train`` run directory."""
     from walkerjax.config import from_dict
     run_dir = Path(run_dir)
     cfg_path = run_dir / "config.json"
@@ -173,5 +175,6 @@ def load_run(run_dir: str | Path) -> tuple[Program, dict]:
     program = Program(from_dict(data))
     c = program.config
     state, _ = jax.eval_shape(program.init, jax.random.PRNGKey(0), c.hparams())
-    like = {"policy": state.policy, "value": state.value, "obs_stats": state.obs_stats}
-    return program, ckpt.load_params(run_dir, like)
+    params = ckpt.load_params(run_dir, program.params(state))
+    params.setdefault("reward_stats", normalization.init(1))   # runs saved before reward stats
+    return program, params

@@ -2,7 +2,7 @@
 
 :class:`Program` is built once per *static* configuration. It exposes two pure functions,
 
-* ``init(key, hparams) -> TrainState`` (networks, optimiser, normaliser, envs; behaviour cloning
+* ``init(key, hparams) -> TrainState`` (networks, optimiser, normalisers, envs; behaviour cloning
   on FSM expert data first when ``bc_init``), and
 * ``run_segment(state, hparams) -> (state, metrics)``: ``lax.scan`` over training iterations,
 
@@ -30,11 +30,17 @@ from walkerjax.envs import make_env
 from walkerjax.networks import GaussianPolicy, ValueNet
 
 
+# What a run hands on (TrainResult.params, params/ of a run directory).
+PARAM_KEYS = ("policy", "value", "obs_stats", "reward_stats")
+
+
 class TrainState(NamedTuple):
     policy: Any                    # array leaves of the GaussianPolicy
     value: Any                     # array leaves of the ValueNet
     opt_state: Any
     obs_stats: normalization.RunningStats
+    reward_stats: normalization.RunningStats   # of the discounted returns (size 1; normalize_reward)
+    returns: jax.Array             # per-env discounted return accumulator (normalize_reward)
     env_state: Any                 # batched env State
     key: jax.Array
     iteration: jax.Array           # completed training iterations (int32; env steps: with_env_steps)
@@ -146,7 +152,7 @@ class Program:
         c = self.config
         k_net, k_env, k_bc, key = jax.random.split(key, 4)
         policy, value = (eqx.filter(m, eqx.is_array) for m in self._make_networks(k_net))
-        obs_stats = normalization.init(self.env.observation_size)
+        obs_stats, reward_stats = normalization.init(self.env.observation_size), normalization.init(1)
         bc_metrics = {}
         if c.bc_init or c.algo == "bc":
             policy, obs_stats, bc_metrics = self.behaviour_cloning(k_bc, policy, hp)
@@ -156,9 +162,15 @@ class Program:
             opt_state = _adam(hp.max_grad_norm, hp.learning_rate).init((policy, value))
         env_state = jax.vmap(self.env.reset)(jax.random.split(k_env, c.num_envs))
         nan = jnp.full((), jnp.nan)
-        state = TrainState(policy, value, opt_state, obs_stats, env_state, key,
-                           jnp.zeros((), jnp.int32), {"return": nan, "length": nan, "distance": nan})
+        state = TrainState(policy, value, opt_state, obs_stats, reward_stats, jnp.zeros(c.num_envs),
+                           env_state, key, jnp.zeros((), jnp.int32),
+                           {"return": nan, "length": nan, "distance": nan})
         return state, bc_metrics
+
+    @staticmethod
+    def params(ts: TrainState) -> dict:
+        """The :data:`PARAM_KEYS` entries of a train state."""
+        return {k: getattr(ts, k) for k in PARAM_KEYS}
 
     # --- behaviour cloning -----------------------------------------------------------------------
     def collect_expert(self, key, num_steps: int):
@@ -259,7 +271,12 @@ class Program:
         c = self.config
         progress = ts.iteration.astype(jnp.float32) / self.total_iterations
         ts, traj = self._rollout(ts)
-        adv, target = gae(traj.reward * hp.reward_scale, traj.value, traj.next_value,
+        reward = traj.reward
+        if c.normalize_reward:      # the training gamma, as RL-Zoo sets VecNormalize's
+            reward_stats, returns, reward = normalization.normalize_rewards(
+                ts.reward_stats, ts.returns, traj.reward, traj.done, hp.gamma, hp.reward_clip)
+            ts = ts._replace(reward_stats=reward_stats, returns=returns)
+        adv, target = gae(reward * hp.reward_scale, traj.value, traj.next_value,
                           traj.termination, traj.done, hp.gamma, hp.gae_lambda)
         flat = lambda x: x.reshape((-1,) + x.shape[2:])
         batch = PPOBatch(flat(traj.obs), flat(traj.raw_action), flat(traj.log_prob), flat(adv),
@@ -279,6 +296,8 @@ class Program:
                        episode_distance=episode["distance"],
                        rollout_reward=jnp.mean(traj.reward), learning_rate=lr,
                        episodes_completed=jnp.sum(traj.done))
+        if c.normalize_reward:
+            metrics["return_std"] = jnp.sqrt(ts.reward_stats.var[0])
         return ts, metrics
 
     def with_env_steps(self, metrics: dict) -> dict:
