@@ -59,6 +59,10 @@ def test_defaults_validate():
     (dict(clip_schedule="step"), "clip_schedule", "'step'", "'cosine'"),
     (dict(clip_eps_final=-0.1), "clip_eps_final", "-0.1", ">= 0"),
     (dict(reward_clip=0.0), "reward_clip", "0.0", "> 0"),
+    (dict(init_from=""), "init_from", "''", "run directory"),
+    (dict(init_from=3), "init_from", "3", "run directory"),
+    (dict(init_from="runs/a", bc_init=True), "init_from", "'runs/a'", "bc_init=True"),
+    (dict(init_from="runs/a", algo="bc"), "init_from", "'runs/a'", "algo='bc'"),
 ])
 def test_invalid_values_name_field_value_and_allowed(changes, field, value_text, allowed):
     cfg = TrainConfig(**changes)
@@ -152,7 +156,7 @@ def test_bad_files(tmp_path):
 
 def test_config_dict_round_trip():
     cfg = TrainConfig(policy_hidden=(8, 8), env_overrides={"ctrl_hz": 100}, episode_seconds=2.0,
-                      out_dir="runs/x", normalize_reward=True,
+                      out_dir="runs/x", init_from="runs/y", normalize_reward=True,
                       clip_schedule="cosine", clip_eps_final=0.05, reward_clip=5.0)
     back = from_dict(json.loads(json.dumps(cfg.to_dict())))
     assert back == cfg
@@ -182,6 +186,8 @@ def test_apply_overrides_coerces_types():
     assert apply_overrides(base, ["policy_hidden=[16, 8]"]).policy_hidden == (16, 8)
     assert apply_overrides(base, ["policy_hidden=None"]).policy_hidden is None
     assert apply_overrides(base, ["bc_init=no"]).bc_init is False
+    assert apply_overrides(base, ["init_from=runs/x"]).init_from == "runs/x"
+    assert apply_overrides(base, ["init_from=None"]).init_from is None
 
 
 def test_unknown_field_is_a_clear_error():
@@ -219,7 +225,7 @@ def test_static_key_ignores_seed_numeric_and_output_fields():
     dict(num_envs=128), dict(rollout_length=16), dict(algo="trpo"), dict(lr_schedule="cosine"),
     dict(env="go1"), dict(env_overrides={"ctrl_hz": 200}), dict(episode_seconds=1.0),
     dict(bc_init=True), dict(segments=5), dict(normalize_reward=True),
-    dict(clip_schedule="linear"),
+    dict(clip_schedule="linear"), dict(init_from="runs/a"),
 ])
 def test_static_key_differs_for_static_changes(changes):
     base = TrainConfig(env_overrides={"ctrl_hz": 100})

@@ -1,6 +1,6 @@
 """End-to-end training: determinism, sweep == single runs, static-axis grouping, metric sanity,
-behaviour cloning, TRPO, checkpoints and resume, reward normalisation, the clip-epsilon schedule
-and 64-bit step counts.
+behaviour cloning, TRPO, checkpoints and resume, reward normalisation, the clip-epsilon schedule,
+warm starts (``init_from``) and 64-bit step counts.
 
 Compiling an MJX training program costs 20-70 s on CPU, so every test here uses one tiny static
 configuration (``TINY``) or a one-field variant of it, through module-scoped fixtures; the
@@ -9,7 +9,8 @@ fixtures and with ``tests/test_cli_train.py``, which sets the same fields on the
 Compiled programs: PPO init + segment (shared by every PPO ``train`` call; the BC-seeded init is
 the same program as ``algo="bc"``), the 2-job vmapped sweep program of ``TINY`` (shared with the
 CLI sweep) and of its ``policy_hidden=(8,)`` variant, BC init, TRPO init + segment,
-reward-normalised PPO (``NORM``) init + segment, and ``_ppo_update`` alone.
+reward-normalised PPO (``NORM``) init + segment, its warm-started transfer (``warm_config``)
+init + segment + rollout and 2-job sweep, and ``_ppo_update`` alone.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from walkerjax import normalization, training
 from walkerjax.algos.ppo import PPOBatch
 from walkerjax.config import TrainConfig, from_dict
 from walkerjax.sweep import sweep
-from walkerjax.train import load_run, train
+from walkerjax.train import load_run, load_warm_start, train
 from walkerjax.training import PARAM_KEYS, Program, TrainState
 
 # Keep in sync with tests/test_cli_train.py (same static config -> same compiled programs).
@@ -344,14 +345,36 @@ def test_load_run_of_a_run_saved_without_reward_stats(base_run, run_dir, tmp_pat
     assert_trees_equal(params["reward_stats"], normalization.init(1))
 
 
-# --- (h) reward normalisation, clip schedule, step counters -------------------------------------
+# --- (h) reward normalisation, clip schedule, warm start, step counters --------------------------
 NORM = BASE.replace(normalize_reward=True)
 
 
 @pytest.fixture(scope="module")
-def norm_run():
-    """Reward-normalised PPO."""
-    return train(NORM, progress=False)
+def source_dir(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("source")
+
+
+@pytest.fixture(scope="module")
+def norm_run(source_dir):
+    """Reward-normalised PPO, written to ``source_dir``: the warm starts' source."""
+    return train(NORM.replace(out_dir=str(source_dir)), progress=False)
+
+
+def warm_config(source: Path) -> TrainConfig:
+    """``NORM`` warm-started from ``source`` with its own learning rate, clip schedule and slope."""
+    return NORM.replace(init_from=str(source), learning_rate=1e-3, clip_eps=0.3,
+                        clip_schedule="linear", clip_eps_final=0.1,
+                        env_overrides={"ctrl_hz": 50, "ramp_angle": 0.15})
+
+
+@pytest.fixture(scope="module")
+def warm_dir(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("warm")
+
+
+@pytest.fixture(scope="module")
+def warm_run(norm_run, source_dir, warm_dir):
+    return train(warm_config(source_dir).replace(out_dir=str(warm_dir)), progress=False)
 
 
 def test_reward_normalisation_keeps_raw_episode_metrics(norm_run, base_run):
@@ -400,6 +423,96 @@ def test_ppo_receives_the_scheduled_clip_eps(kind, monkeypatch):
         m = update(jnp.float32(p))
         np.testing.assert_allclose(m["loss_clip_eps"], closed_form, rtol=1e-6, err_msg=str(p))
         np.testing.assert_allclose(m["clip_eps"], closed_form, rtol=1e-6, err_msg=str(p))
+
+
+def test_warm_start_restores_the_source_params_exactly(norm_run, source_dir):
+    program = Program(warm_config(source_dir))
+    saved = norm_run.params
+    start = load_warm_start(program)
+    assert set(start) == set(PARAM_KEYS)
+    assert_trees_equal(start, saved)
+    state, _ = jax.jit(program.init)(jax.random.PRNGKey(0), program.config.hparams(), start)
+    assert_trees_equal(program.params(state), saved)                 # bit for bit
+    assert all(np.all(x == 0) for x in _leaves(state.opt_state))     # a fresh optimiser
+    assert np.all(np.asarray(state.returns) == 0) and int(state.iteration) == 0
+    fresh_policy, fresh_value = (eqx.filter(m, eqx.is_array)
+                                 for m in program._make_networks(jax.random.PRNGKey(0)))
+    assert not trees_equal(saved["policy"], fresh_policy)
+    assert float(saved["obs_stats"].count) == float(saved["reward_stats"].count) > 0
+
+    # the first rollout acts with them: normalised with the saved obs stats, valued by the saved
+    # value net, sampled from the saved policy (and not from fresh ones)
+    _, traj = jax.jit(program._rollout)(state)
+    net = jax.vmap(jax.vmap(program.value(saved["value"])))
+    dist = jax.vmap(jax.vmap(program.policy(saved["policy"]).dist))(traj.obs)
+    np.testing.assert_allclose(traj.obs, normalization.normalize(saved["obs_stats"], traj.raw_obs),
+                               rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(traj.value, net(traj.obs), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(traj.log_prob, dist.log_prob(traj.raw_action), rtol=1e-5, atol=1e-5)
+    fresh = normalization.normalize(normalization.init(program.env.observation_size), traj.raw_obs)
+    assert not np.allclose(traj.obs, fresh, atol=1e-3)
+    assert not np.allclose(traj.value, jax.vmap(jax.vmap(program.value(fresh_value)))(traj.obs),
+                           atol=1e-3)
+
+
+@pytest.mark.parametrize("changes, text", [
+    (dict(policy_hidden=(8,)), "policy/value hidden sizes ((16, 16), (16, 16)) there vs "
+                               "((8,), (16, 16)) here"),
+    (dict(arch="small", policy_hidden=None, value_hidden=None), "policy/value hidden sizes"),
+    (dict(squash=False), "squash True there vs False here"),
+    (dict(state_dependent_std=False), "state_dependent_std True there vs False here"),
+    (dict(normalize_obs=False), "normalize_obs True there vs False here"),
+    (dict(env="go1", env_overrides={}), "observation size 11 there vs 34 here; "
+                                        "action size 3 there vs 12 here"),
+])
+def test_warm_start_refuses_other_networks_or_sizes(norm_run, source_dir, changes, text):
+    with pytest.raises(ValueError) as err:
+        train(NORM.replace(init_from=str(source_dir), **changes), progress=False)
+    msg = str(err.value)
+    assert text in msg, msg
+    assert msg.startswith(f"TrainConfig.init_from={str(source_dir)!r} cannot warm-start"), msg
+    assert "\n" not in msg
+
+
+def test_warm_start_from_a_dir_without_a_run(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no finished run"):
+        train(NORM.replace(init_from=str(tmp_path)), progress=False)
+
+
+def test_warm_started_transfer_run(warm_run, norm_run, source_dir, warm_dir, tmp_path):
+    m, c = warm_run.metrics, warm_run.config
+    assert c.init_from == str(source_dir) and c.env_overrides["ramp_angle"] == 0.15
+    progress = np.arange(ITERS) / ITERS
+    np.testing.assert_allclose(m["clip_eps"], 0.3 + (0.1 - 0.3) * progress, rtol=1e-6)
+    np.testing.assert_allclose(m["learning_rate"], 1e-3 * 0.5 * (1 + np.cos(np.pi * progress)),
+                               rtol=1e-5, atol=1e-9)
+    for k in ("policy_loss", "value_loss", "approx_kl", "rollout_reward", "return_std"):
+        assert np.all(np.isfinite(m[k])), k
+    assert np.isfinite(warm_run.final_return)
+    np.testing.assert_array_equal(m["env_steps"], (np.arange(ITERS) + 1) * c.batch_size)
+    # both normalisers carried on from the source's statistics
+    for k in ("obs_stats", "reward_stats"):
+        assert float(warm_run.params[k].count) == float(norm_run.params[k].count) + 1024 == 2048, k
+    # the run directory reloads without reading the source again
+    cfg = json.loads((warm_dir / "config.json").read_text())
+    assert cfg["init_from"] == str(source_dir)
+    copy = tmp_path / "copy"
+    shutil.copytree(warm_dir, copy)
+    (copy / "config.json").write_text(json.dumps(dict(cfg, init_from=str(tmp_path / "gone"))))
+    _, params = load_run(copy)
+    assert_trees_equal(params, warm_run.params)
+
+
+def test_sweep_warm_starts_every_job_from_the_same_params(warm_run, source_dir):
+    res = sweep(warm_config(source_dir), {"learning_rate": [1e-3, 3e-4]}, progress=False)
+    a, b = res.metrics
+    single = warm_run.metrics
+    # the first rollout precedes any update: same seed and same start give the same rollout
+    np.testing.assert_allclose(a["rollout_reward"][0], b["rollout_reward"][0], rtol=1e-6)
+    for k in ("rollout_reward", "policy_loss", "value_loss", "clip_eps", "return_std"):
+        np.testing.assert_allclose(a[k], single[k], rtol=1e-4, atol=1e-6, err_msg=k)
+    assert not np.allclose(a["policy_loss"], b["policy_loss"])     # their own learning rates
+    np.testing.assert_array_equal(a["env_steps"], single["env_steps"])
 
 
 def test_env_steps_stay_exact_past_2_31(base_run):

@@ -3,8 +3,8 @@
 ``TrainConfig`` holds everything a run needs. Its fields fall in two groups:
 
 * **static** fields change array shapes or the program (env, backend, algorithm, num_envs, rollout
-  length, epochs, minibatches, network sizes, schedules' kinds, reward normalisation). A
-  different value means a different compiled program.
+  length, epochs, minibatches, network sizes, schedules' kinds, reward normalisation, the run a
+  warm start reads). A different value means a different compiled program.
 * **numeric** fields (``NUMERIC_FIELDS``: learning rate, clip epsilon, coefficients, gamma,
   lambda, beta0, max KL, ...) become a :class:`HParams` pytree of arrays that the compiled training
   program takes as an *argument*, so ``jax.vmap`` runs many of them (and many seeds) at once.
@@ -100,6 +100,8 @@ class TrainConfig:
     bc_epochs: int = 20
     bc_batch_size: int = 256
     bc_holdout: float = 0.1                  # fraction of expert data held out for R^2
+    # --- warm start (static) -------------------------------------------------------------------------
+    init_from: str | None = None             # a train() run directory: start from its policy, value, normalisers
     # --- numeric hyperparameters (traced; see HParams) -------------------------------------------------
     learning_rate: float = 3e-4
     clip_eps: float = 0.2
@@ -217,6 +219,13 @@ class TrainConfig:
             bad("episode_seconds", "must be > 0 or None")
         if not isinstance(self.env_overrides, Mapping):
             bad("env_overrides", "must be a mapping of env constructor options")
+        if self.init_from is not None:
+            if not isinstance(self.init_from, str) or not self.init_from:
+                bad("init_from", "must be a run directory written by train (a path), or None")
+            for f, clash in (("bc_init", self.bc_init), ("algo", self.algo == "bc")):
+                if clash:
+                    bad("init_from", f"cannot be combined with {f}={getattr(self, f)!r} "
+                                     "(both set the initial policy); leave one of them unset")
         return self
 
 

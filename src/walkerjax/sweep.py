@@ -29,6 +29,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from walkerjax.config import NUMERIC_FIELDS, HParams, TrainConfig, from_dict
 from walkerjax.reporting import ProgressPrinter, run_info
+from walkerjax.train import load_warm_start
 from walkerjax.training import Program
 
 FINAL_KEYS = {"final_return": "episode_return", "final_distance": "episode_distance",
@@ -92,11 +93,16 @@ def _stack_jobs(configs: list[TrainConfig], pad_to: int):
 
 def _place(tree, mesh: Mesh):
     """Host arrays -> device arrays: one device, plain placement; several, split along the job axis."""
+    return _put(tree, mesh, PartitionSpec(AXIS))
+
+
+def _put(tree, mesh: Mesh, spec: PartitionSpec):
+    """:func:`_place` laid out by ``spec`` (``PartitionSpec()``: a full copy on every device)."""
     if mesh.devices.size == 1:      # exactly the unsharded path: no mesh, no sharding annotations
         device = mesh.devices.flat[0]
         default = jax.config.jax_default_device or jax.local_devices()[0]
         return jax.device_put(tree) if device == default else jax.device_put(tree, device)
-    sharding = NamedSharding(mesh, PartitionSpec(AXIS))
+    sharding = NamedSharding(mesh, spec)
     if mesh.is_multi_process:        # each process builds only its addressable shards
         return jax.tree.map(lambda x: jax.make_array_from_callback(x.shape, sharding, lambda i: x[i]),
                             tree)
@@ -114,11 +120,12 @@ def _to_host(tree):
 
 def _programs(program: Program, mesh: Mesh):
     """(init, run_segment) over a job axis: ``jit(vmap(f))`` on one device; on several, ``shard_map``
-    over the mesh with each device vmapping its block of jobs (in and out sharded along ``AXIS``)."""
+    over the mesh with each device vmapping its block of jobs (in and out sharded along ``AXIS``;
+    init's warm-start params, shared by all jobs, replicated)."""
     # Jobs are initialised one after another (lax.map) rather than vmapped: a vmapped orthogonal
     # init is a batched QR, which deadlocks jaxlib 0.10's CPU LAPACK thread pool; init is cheap.
-    def init(keys, hps):
-        return jax.lax.map(lambda a: program.init(*a), (keys, hps))
+    def init(keys, hps, start):
+        return jax.lax.map(lambda a: program.init(*a, start), (keys, hps))
 
     fns = init, jax.vmap(program.run_segment)
     if mesh.devices.size > 1:
@@ -126,8 +133,8 @@ def _programs(program: Program, mesh: Mesh):
         # check_vma=False: the per-device program is the unchanged single-device training program
         # and has no collectives, so there is nothing for the varying-axes type check to verify
         # (and MJX / Warp custom calls need not carry its rules).
-        fns = tuple(jax.shard_map(f, mesh=mesh, in_specs=(spec, spec), out_specs=spec,
-                                  check_vma=False) for f in fns)
+        fns = tuple(jax.shard_map(f, mesh=mesh, in_specs=specs, out_specs=spec, check_vma=False)
+                    for f, specs in zip(fns, ((spec, spec, PartitionSpec()), (spec, spec))))
     return tuple(jax.jit(f) for f in fns)
 
 
@@ -141,7 +148,8 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
     work. ``job_slice=(i, n)`` runs only the i-th of n contiguous blocks of the grid's jobs
     (see :func:`slice_jobs`); the result then holds only those jobs' rows. ``keep_params`` keeps
     each job's final policy, value and normalisers (``SweepResult.params``, in row order) for
-    evaluation with ``Program(result.configs[j]).act``.
+    evaluation with ``Program(result.configs[j]).act``. With ``init_from`` every job of a group
+    starts from the same params (:func:`walkerjax.train.load_warm_start`).
 
     Several devices on one host: ``devices=None`` (the default) uses all of
     ``jax.local_devices()``; pass ``jax.local_devices()[:k]`` for fewer. A list of one device
@@ -177,6 +185,7 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
     for g, idx in enumerate(groups.values()):
         program = Program(jobs[idx[0]][1])
         init_fn, seg_fn = _programs(program, mesh)
+        warm = _put(load_warm_start(program), mesh, PartitionSpec())   # shared by all jobs
         compiled: dict[int, tuple] = {}          # padded chunk size -> compiled (init, segment)
         size = chunk_size or len(idx)
         for start in range(0, len(idx), size):
@@ -185,11 +194,11 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
             keys, hps = _place(_stack_jobs([jobs[i][1] for i in chunk], padded), mesh)
             t = time.perf_counter()
             if padded not in compiled:
-                init = init_fn.lower(keys, hps).compile()
-                state, _ = init(keys, hps)
+                init = init_fn.lower(keys, hps, warm).compile()
+                state, _ = init(keys, hps, warm)
                 compiled[padded] = init, seg_fn.lower(state, hps).compile()
             else:
-                state, _ = compiled[padded][0](keys, hps)
+                state, _ = compiled[padded][0](keys, hps, warm)
             seg = compiled[padded][1]
             compile_s += time.perf_counter() - t
             c0 = program.config

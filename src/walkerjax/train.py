@@ -62,21 +62,23 @@ def train(config: TrainConfig, *, progress: bool | None = None,
     The whole loop is one compiled program run in ``config.segments`` calls; between calls it
     reports progress (a line per segment on stderr when ``progress``; default: on when the run has
     more than one segment), calls ``callback(info_dict)``, writes an orbax checkpoint and, with
-    ``resume=True``, continues from the last checkpoint in ``config.out_dir``.
+    ``resume=True``, continues from the last checkpoint in ``config.out_dir``. With
+    ``config.init_from`` the run starts from that run's params (:func:`load_warm_start`).
     """
     t_start = time.perf_counter()
     program = Program(config)
     c = program.config
     hp = c.hparams()
     key = jax.random.PRNGKey(c.seed)
+    start = load_warm_start(program)
     out = Path(c.out_dir) if c.out_dir else None
     if out:
         out.mkdir(parents=True, exist_ok=True)
         (out / "config.json").write_text(json.dumps(c.to_dict(), indent=2, default=str))
         (out / "run_info.json").write_text(json.dumps(run_info(), indent=2))
 
-    init, t_init = _compile(program.init, key, hp)
-    state, bc_metrics = init(key, hp)
+    init, t_init = _compile(program.init, key, hp, start)
+    state, bc_metrics = init(key, hp, start)
     if c.algo == "bc":
         return _finish(program, state, {}, jax.device_get(bc_metrics), t_init, float("nan"),
                        t_start, out)
@@ -163,18 +165,54 @@ def _finish(program, state: TrainState, metrics, bc_metrics, compile_s, sps, t_s
     return result
 
 
-def load_run(run_dir: str | Path) -> tuple[Program, dict]:
-    """The program and final parameters (:data:`walkerjax.training.PARAM_KEYS`) of a finished
-    ``train`` run directory."""
+def _run_program(run_dir: Path) -> Program:
     from walkerjax.config import from_dict
-    run_dir = Path(run_dir)
     cfg_path = run_dir / "config.json"
     if not cfg_path.exists() or not (run_dir / "params").exists():
         raise FileNotFoundError(f"{run_dir} holds no finished run (config.json and params/)")
-    data = json.loads(cfg_path.read_text())
-    program = Program(from_dict(data))
-    c = program.config
-    state, _ = jax.eval_shape(program.init, jax.random.PRNGKey(0), c.hparams())
+    return Program(from_dict(json.loads(cfg_path.read_text())))
+
+
+def _load_params(program: Program, run_dir: Path) -> dict:
+    state, _ = jax.eval_shape(program.init, jax.random.PRNGKey(0), program.config.hparams())
     params = ckpt.load_params(run_dir, program.params(state))
     params.setdefault("reward_stats", normalization.init(1))   # runs saved before reward stats
-    return program, params
+    return params
+
+
+def load_run(run_dir: str | Path) -> tuple[Program, dict]:
+    """The program and final parameters (:data:`walkerjax.training.PARAM_KEYS`) of a finished
+    ``train`` run directory."""
+    program = _run_program(Path(run_dir))
+    return program, _load_params(program, Path(run_dir))
+
+
+# What a warm start's source and target must share: the policy and value networks' shapes and
+# heads, and what the policy's input is.
+_WARM_START_KEYS = {
+    "observation size": lambda p: p.env.observation_size,
+    "action size": lambda p: p.env.action_size,
+    "policy/value hidden sizes": lambda p: p.config.networks,
+    "state_dependent_std": lambda p: p.config.state_dependent_std,
+    "squash": lambda p: p.config.squash,
+    "normalize_obs": lambda p: p.config.normalize_obs,
+}
+
+
+def load_warm_start(program: Program) -> dict | None:
+    """The params of the run ``program.config.init_from`` names (policy, value, obs and reward
+    normaliser statistics), or None without ``init_from``.
+
+    Only the params travel: the optimiser starts fresh, and the hyperparameters and env are
+    ``program.config``'s. Raises ValueError (one line naming both sides) when the two runs'
+    observation or action sizes, networks or observation normalisation differ."""
+    if program.config.init_from is None:
+        return None
+    run_dir = Path(program.config.init_from)
+    source = _run_program(run_dir)
+    diffs = [f"{name} {get(source)} there vs {get(program)} here"
+             for name, get in _WARM_START_KEYS.items() if get(source) != get(program)]
+    if diffs:
+        raise ValueError(f"TrainConfig.init_from={str(run_dir)!r} cannot warm-start this config ("
+                         f"{source.config.env} -> {program.config.env}): " + "; ".join(diffs))
+    return _load_params(source, run_dir)

@@ -2,8 +2,9 @@
 
 :class:`Program` is built once per *static* configuration. It exposes two pure functions,
 
-* ``init(key, hparams) -> TrainState`` (networks, optimiser, normalisers, envs; behaviour cloning
-  on FSM expert data first when ``bc_init``), and
+* ``init(key, hparams, start=None) -> TrainState`` (networks, optimiser, normalisers, envs;
+  behaviour cloning on FSM expert data first when ``bc_init``; with ``start``, a warm start's
+  params dict, the networks and normaliser statistics are those instead), and
 * ``run_segment(state, hparams) -> (state, metrics)``: ``lax.scan`` over training iterations,
 
 both jit-able and vmappable over ``(key, hparams)``: :func:`walkerjax.train` calls them for one
@@ -30,7 +31,7 @@ from walkerjax.envs import make_env
 from walkerjax.networks import GaussianPolicy, ValueNet
 
 
-# What a run hands on (TrainResult.params, params/ of a run directory).
+# What a run hands on (TrainResult.params, params/ of a run directory, a warm start's source).
 PARAM_KEYS = ("policy", "value", "obs_stats", "reward_stats")
 
 
@@ -147,12 +148,20 @@ class Program:
         return policy, ValueNet(obs, val_hidden, kv)
 
     # --- init ------------------------------------------------------------------------------------
-    def init(self, key: jax.Array, hp: HParams) -> tuple[TrainState, dict]:
-        """Initial train state (and behaviour-cloning metrics, empty without BC)."""
+    def init(self, key: jax.Array, hp: HParams, start: dict | None = None) -> tuple[TrainState, dict]:
+        """Initial train state (and behaviour-cloning metrics, empty without BC).
+
+        ``start`` (a params dict with :data:`PARAM_KEYS`, from :func:`walkerjax.train.load_warm_start`)
+        is a warm start: its policy, value and normaliser statistics replace the fresh ones (and
+        the statistics keep updating). The optimiser, the envs and the return accumulator start
+        fresh either way; the env keys are those of a fresh run with the same seed."""
         c = self.config
         k_net, k_env, k_bc, key = jax.random.split(key, 4)
-        policy, value = (eqx.filter(m, eqx.is_array) for m in self._make_networks(k_net))
-        obs_stats, reward_stats = normalization.init(self.env.observation_size), normalization.init(1)
+        if start is None:
+            policy, value = (eqx.filter(m, eqx.is_array) for m in self._make_networks(k_net))
+            obs_stats, reward_stats = normalization.init(self.env.observation_size), normalization.init(1)
+        else:
+            policy, value, obs_stats, reward_stats = (start[k] for k in PARAM_KEYS)
         bc_metrics = {}
         if c.bc_init or c.algo == "bc":
             policy, obs_stats, bc_metrics = self.behaviour_cloning(k_bc, policy, hp)
