@@ -142,6 +142,15 @@ def test_unknown_field_and_env_are_usage_errors(tmp_path, capsys):
     assert "gamma=1.5" in err
 
 
+def test_warm_start_without_a_run_is_a_usage_error(tmp_path, capsys):
+    for cmd in (_train_argv(tmp_path / "x", "--set", f"init_from={tmp_path}"),
+                ["sweep", "passive_walker", "--set", *SET, f"init_from={tmp_path}", "--grid",
+                 "seed=0,1", "--out", str(tmp_path / "y")]):
+        err = _usage_error(capsys, cmd)
+        assert f"TrainConfig.init_from={str(tmp_path)!r} is invalid" in err
+        assert "no finished run" in err
+
+
 def test_eval_without_a_run_is_a_usage_error(tmp_path, capsys):
     err = _usage_error(capsys, ["eval", str(tmp_path), "--episodes", "1", "--video", "none"])
     assert str(tmp_path) in err and "no finished run" in err

@@ -32,7 +32,7 @@ from walkerjax import normalization, training
 from walkerjax.algos.ppo import PPOBatch
 from walkerjax.config import TrainConfig, from_dict
 from walkerjax.sweep import sweep
-from walkerjax.train import load_run, load_warm_start, train
+from walkerjax.train import WarmStartError, load_run, load_warm_start, train
 from walkerjax.training import PARAM_KEYS, Program, TrainState
 
 # Keep in sync with tests/test_cli_train.py (same static config -> same compiled programs).
@@ -466,7 +466,7 @@ def test_warm_start_restores_the_source_params_exactly(norm_run, source_dir):
                                         "action size 3 there vs 12 here"),
 ])
 def test_warm_start_refuses_other_networks_or_sizes(norm_run, source_dir, changes, text):
-    with pytest.raises(ValueError) as err:
+    with pytest.raises(WarmStartError) as err:
         train(NORM.replace(init_from=str(source_dir), **changes), progress=False)
     msg = str(err.value)
     assert text in msg, msg
@@ -475,8 +475,10 @@ def test_warm_start_refuses_other_networks_or_sizes(norm_run, source_dir, change
 
 
 def test_warm_start_from_a_dir_without_a_run(tmp_path):
-    with pytest.raises(FileNotFoundError, match="no finished run"):
+    with pytest.raises(WarmStartError) as err:
         train(NORM.replace(init_from=str(tmp_path)), progress=False)
+    assert str(err.value).startswith(f"TrainConfig.init_from={str(tmp_path)!r} is invalid")
+    assert "no finished run" in str(err.value) and "\n" not in str(err.value)
 
 
 def test_warm_started_transfer_run(warm_run, norm_run, source_dir, warm_dir, tmp_path):

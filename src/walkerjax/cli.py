@@ -258,11 +258,14 @@ def _add_train(sub) -> None:
 def cmd_train(args) -> int:
     cfg, _ = _load_train_config(args)
     setup_compilation_cache()
-    from walkerjax.train import train
+    from walkerjax.train import WarmStartError, train
     log(f"training {cfg.algo} on {cfg.env}: {cfg.iterations * cfg.batch_size:,d} env steps "
         f"({cfg.num_envs} envs x {cfg.rollout_length} steps x {cfg.iterations} iterations) "
         f"in {cfg.num_segments} segments; compiling first (a minute on CPU)...")
-    result = train(cfg, progress=True, resume=args.resume)
+    try:
+        result = train(cfg, progress=True, resume=args.resume)
+    except WarmStartError as e:
+        raise UsageError(str(e)) from None
     rows = [("compile [s]", f"{result.compile_seconds:.1f}"),
             ("wall [s]", f"{result.wall_seconds:.1f}")]
     if result.metrics:
@@ -329,6 +332,7 @@ def cmd_sweep(args) -> int:
     setup_compilation_cache()
     import jax
     from walkerjax.sweep import expand_grid, sweep
+    from walkerjax.train import WarmStartError
     devices = None
     if args.devices is not None:
         if not 1 <= args.devices <= jax.local_device_count():
@@ -339,8 +343,11 @@ def cmd_sweep(args) -> int:
     except ValueError as e:
         raise UsageError(str(e)) from None
     log(f"sweep of {n_jobs} jobs on {cfg.env}; out {cfg.out_dir}")
-    res = sweep(cfg.replace(out_dir=None), grid, devices=devices, chunk_size=args.chunk_size,
-                out_dir=cfg.out_dir)
+    try:
+        res = sweep(cfg.replace(out_dir=None), grid, devices=devices, chunk_size=args.chunk_size,
+                    out_dir=cfg.out_dir)
+    except WarmStartError as e:
+        raise UsageError(str(e)) from None
     best = max(res.rows, key=lambda r: r["final_return"])
     print_table(f"sweep: {n_jobs} jobs in {res.programs} compiled program(s)", [
         ("compile [s]", f"{res.compile_seconds:.1f}"), ("wall [s]", f"{res.wall_seconds:.1f}"),

@@ -187,6 +187,10 @@ def load_run(run_dir: str | Path) -> tuple[Program, dict]:
     return program, _load_params(program, Path(run_dir))
 
 
+class WarmStartError(ValueError):
+    """``init_from`` names no finished run, or one whose networks or env sizes do not fit."""
+
+
 # What a warm start's source and target must share: the policy and value networks' shapes and
 # heads, and what the policy's input is.
 _WARM_START_KEYS = {
@@ -204,15 +208,20 @@ def load_warm_start(program: Program) -> dict | None:
     normaliser statistics), or None without ``init_from``.
 
     Only the params travel: the optimiser starts fresh, and the hyperparameters and env are
-    ``program.config``'s. Raises ValueError (one line naming both sides) when the two runs'
-    observation or action sizes, networks or observation normalisation differ."""
+    ``program.config``'s. Raises :class:`WarmStartError` (one line) when the directory holds no
+    finished run, or naming both sides when the two runs' observation or action sizes, networks or
+    observation normalisation differ."""
     if program.config.init_from is None:
         return None
     run_dir = Path(program.config.init_from)
-    source = _run_program(run_dir)
+    try:
+        source = _run_program(run_dir)
+    except FileNotFoundError as e:
+        raise WarmStartError(f"TrainConfig.init_from={str(run_dir)!r} is invalid: {e}") from None
     diffs = [f"{name} {get(source)} there vs {get(program)} here"
              for name, get in _WARM_START_KEYS.items() if get(source) != get(program)]
     if diffs:
-        raise ValueError(f"TrainConfig.init_from={str(run_dir)!r} cannot warm-start this config ("
-                         f"{source.config.env} -> {program.config.env}): " + "; ".join(diffs))
+        raise WarmStartError(f"TrainConfig.init_from={str(run_dir)!r} cannot warm-start this "
+                             f"config ({source.config.env} -> {program.config.env}): "
+                             + "; ".join(diffs))
     return _load_params(source, run_dir)
