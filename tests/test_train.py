@@ -1,5 +1,6 @@
 """End-to-end training: determinism, sweep == single runs, static-axis grouping, metric sanity,
-behaviour cloning, TRPO, checkpoints and resume.
+behaviour cloning, TRPO, checkpoints and resume, reward normalisation, the clip-epsilon schedule,
+warm starts (``init_from``) and 64-bit step counts.
 
 Compiling an MJX training program costs 20-70 s on CPU, so every test here uses one tiny static
 configuration (``TINY``) or a one-field variant of it, through module-scoped fixtures; the
@@ -7,7 +8,9 @@ persistent compilation cache (``tests/conftest.py``) shares the compiled program
 fixtures and with ``tests/test_cli_train.py``, which sets the same fields on the command line.
 Compiled programs: PPO init + segment (shared by every PPO ``train`` call; the BC-seeded init is
 the same program as ``algo="bc"``), the 2-job vmapped sweep program of ``TINY`` (shared with the
-CLI sweep) and of its ``policy_hidden=(8,)`` variant, BC init, TRPO init + segment.
+CLI sweep) and of its ``policy_hidden=(8,)`` variant, BC init, TRPO init + segment,
+reward-normalised PPO (``NORM``) init + segment, its warm-started transfer (``warm_config``)
+init + segment + rollout and 2-job sweep, and ``_ppo_update`` alone.
 """
 
 from __future__ import annotations
@@ -18,14 +21,19 @@ import math
 import shutil
 from pathlib import Path
 
+import equinox as eqx
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from walkerjax import checkpoint as ckpt
+from walkerjax import normalization, training
+from walkerjax.algos.ppo import PPOBatch
 from walkerjax.config import TrainConfig, from_dict
 from walkerjax.sweep import sweep
-from walkerjax.train import load_run, train
+from walkerjax.train import WarmStartError, load_run, load_warm_start, train
+from walkerjax.training import PARAM_KEYS, Program, TrainState
 
 # Keep in sync with tests/test_cli_train.py (same static config -> same compiled programs).
 TINY = dict(env="passive_walker", algo="ppo", total_steps=1024, num_envs=8, rollout_length=8,
@@ -38,7 +46,7 @@ ITERS = 16                     # 1024 steps / (8 envs x 8 steps), in 2 segments 
 EPISODE_STEPS = 50             # 1 s at 50 Hz control (long enough for BC data to hold steps)
 METRIC_KEYS = ("env_steps", "episode_return", "episode_length", "episode_distance",
                "policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction",
-               "imitation_loss", "imitation_weight", "ent_coef", "learning_rate",
+               "imitation_loss", "imitation_weight", "ent_coef", "clip_eps", "learning_rate",
                "rollout_reward", "episodes_completed")
 RUN_FILES = ("config.json", "run_info.json", "metrics.csv", "learning_curve.png", "result.json")
 
@@ -187,6 +195,8 @@ def test_metrics_follow_the_schedules(base_run):
     np.testing.assert_allclose(m["learning_rate"], 3e-4 * 0.5 * (1 + np.cos(np.pi * progress)),
                                rtol=1e-5, atol=1e-9)
     np.testing.assert_allclose(m["ent_coef"], 1e-3, rtol=1e-6)        # constant schedule
+    np.testing.assert_array_equal(m["clip_eps"], np.float32(0.2))       # constant schedule
+    assert m["env_steps"].dtype == np.int64 and "iteration" not in m
     # PPO's approximate KL ((r - 1) - log r >= 0) stays small on these tiny updates
     assert np.all(np.isfinite(m["approx_kl"]))
     assert np.all(m["approx_kl"] >= -1e-6) and np.all(m["approx_kl"] < 0.02)
@@ -278,7 +288,7 @@ def test_run_dir_contents(base_run, run_dir):
 def test_load_run_restores_the_final_params(base_run, run_dir):
     program, params = load_run(run_dir)
     assert program.config.static_key() == base_run.config.static_key()
-    assert set(params) == {"policy", "value", "obs_stats"}
+    assert set(params) == set(PARAM_KEYS)
     assert_trees_equal(params, base_run.params)
 
 
@@ -322,3 +332,203 @@ def test_resume_of_a_finished_run_recomputes_nothing(base_run, run_dir, tmp_path
     assert_trees_equal(again.params, base_run.params)
     assert_metrics_equal(again.metrics, base_run.metrics)
     assert json.loads((copy / "result.json").read_text())["env_steps"] == 1024
+
+
+def test_load_run_of_a_run_saved_without_reward_stats(base_run, run_dir, tmp_path):
+    """Run directories written before the reward normaliser existed load with fresh statistics."""
+    old = ("policy", "value", "obs_stats")
+    (tmp_path / "config.json").write_text((run_dir / "config.json").read_text())
+    ckpt.save_params(tmp_path, {k: base_run.params[k] for k in old})
+    _, params = load_run(tmp_path)
+    assert set(params) == set(PARAM_KEYS)
+    assert_trees_equal({k: params[k] for k in old}, {k: base_run.params[k] for k in old})
+    assert_trees_equal(params["reward_stats"], normalization.init(1))
+
+
+# --- (h) reward normalisation, clip schedule, warm start, step counters --------------------------
+NORM = BASE.replace(normalize_reward=True)
+
+
+@pytest.fixture(scope="module")
+def source_dir(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("source")
+
+
+@pytest.fixture(scope="module")
+def norm_run(source_dir):
+    """Reward-normalised PPO, written to ``source_dir``: the warm starts' source."""
+    return train(NORM.replace(out_dir=str(source_dir)), progress=False)
+
+
+def warm_config(source: Path) -> TrainConfig:
+    """``NORM`` warm-started from ``source`` with its own learning rate, clip schedule and slope."""
+    return NORM.replace(init_from=str(source), learning_rate=1e-3, clip_eps=0.3,
+                        clip_schedule="linear", clip_eps_final=0.1,
+                        env_overrides={"ctrl_hz": 50, "ramp_angle": 0.15})
+
+
+@pytest.fixture(scope="module")
+def warm_dir(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("warm")
+
+
+@pytest.fixture(scope="module")
+def warm_run(norm_run, source_dir, warm_dir):
+    return train(warm_config(source_dir).replace(out_dir=str(warm_dir)), progress=False)
+
+
+def test_reward_normalisation_keeps_raw_episode_metrics(norm_run, base_run):
+    m, stats = norm_run.metrics, norm_run.params["reward_stats"]
+    assert float(stats.count) == ITERS * BASE.batch_size and stats.var.shape == (1,)
+    assert m["return_std"].shape == (ITERS,) and np.all(m["return_std"] > 0)
+    np.testing.assert_allclose(m["return_std"][-1], np.sqrt(stats.var[0]), rtol=1e-6)
+    assert "return_std" not in base_run.metrics
+    # the first rollout precedes any update: the same as without normalisation, in raw reward
+    np.testing.assert_allclose(m["rollout_reward"][0], base_run.metrics["rollout_reward"][0],
+                               rtol=1e-6)
+    # episode returns stay raw: the walker's reward (forward progress per step) sums to the
+    # distance walked, while dividing by the return std would scale it by far from 1
+    ok = np.isfinite(m["episode_return"])
+    assert ok.sum() >= ITERS // 2
+    np.testing.assert_allclose(m["episode_return"][ok], m["episode_distance"][ok], rtol=1e-3,
+                               atol=1e-4)
+    assert np.all(np.abs(np.log(m["return_std"])) > np.log(2))
+    # the learner saw other rewards: other value targets
+    assert not np.allclose(m["value_loss"], base_run.metrics["value_loss"], rtol=1e-2)
+
+
+@pytest.mark.parametrize("kind", ["linear", "cosine"])
+def test_ppo_receives_the_scheduled_clip_eps(kind, monkeypatch):
+    seen_by_loss = training.ppo_loss
+
+    def spy(*args, clip_eps, **kwargs):       # reports the clip epsilon the PPO loss was given
+        loss, metrics = seen_by_loss(*args, clip_eps=clip_eps, **kwargs)
+        return loss, dict(metrics, loss_clip_eps=clip_eps)
+
+    monkeypatch.setattr(training, "ppo_loss", spy)
+    program = Program(BASE.replace(clip_schedule=kind, clip_eps=0.3, clip_eps_final=0.1))
+    hp = program.config.hparams()
+    policy, value = (eqx.filter(m, eqx.is_array)
+                     for m in program._make_networks(jax.random.PRNGKey(0)))
+    opt_state = training._adam(hp.max_grad_norm, hp.learning_rate).init((policy, value))
+    ts = TrainState(policy, value, opt_state, *[None] * (len(TrainState._fields) - 3))
+    n, k = BASE.batch_size, jax.random.split(jax.random.PRNGKey(1), 4)
+    batch = PPOBatch(jax.random.normal(k[0], (n, 11)), jax.random.normal(k[1], (n, 3)),
+                     jax.random.normal(k[2], (n,)) - 3, jax.random.normal(k[3], (n,)),
+                     jnp.zeros(n), jnp.zeros((n, 3)))
+    update = jax.jit(lambda p: program._ppo_update(ts, batch, hp, hp.learning_rate, p, k[0])[1])
+    for p, closed_form in ((0.0, 0.3), (0.5, 0.2), (1.0, 0.1)):   # start, middle, end
+        if kind == "cosine":
+            closed_form = 0.1 + (0.3 - 0.1) * 0.5 * (1 + math.cos(math.pi * p))
+        m = update(jnp.float32(p))
+        np.testing.assert_allclose(m["loss_clip_eps"], closed_form, rtol=1e-6, err_msg=str(p))
+        np.testing.assert_allclose(m["clip_eps"], closed_form, rtol=1e-6, err_msg=str(p))
+
+
+def test_warm_start_restores_the_source_params_exactly(norm_run, source_dir):
+    program = Program(warm_config(source_dir))
+    saved = norm_run.params
+    start = load_warm_start(program)
+    assert set(start) == set(PARAM_KEYS)
+    assert_trees_equal(start, saved)
+    state, _ = jax.jit(program.init)(jax.random.PRNGKey(0), program.config.hparams(), start)
+    assert_trees_equal(program.params(state), saved)                 # bit for bit
+    assert all(np.all(x == 0) for x in _leaves(state.opt_state))     # a fresh optimiser
+    assert np.all(np.asarray(state.returns) == 0) and int(state.iteration) == 0
+    fresh_policy, fresh_value = (eqx.filter(m, eqx.is_array)
+                                 for m in program._make_networks(jax.random.PRNGKey(0)))
+    assert not trees_equal(saved["policy"], fresh_policy)
+    assert float(saved["obs_stats"].count) == float(saved["reward_stats"].count) > 0
+
+    # the first rollout acts with them: normalised with the saved obs stats, valued by the saved
+    # value net, sampled from the saved policy (and not from fresh ones)
+    _, traj = jax.jit(program._rollout)(state)
+    net = jax.vmap(jax.vmap(program.value(saved["value"])))
+    dist = jax.vmap(jax.vmap(program.policy(saved["policy"]).dist))(traj.obs)
+    np.testing.assert_allclose(traj.obs, normalization.normalize(saved["obs_stats"], traj.raw_obs),
+                               rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(traj.value, net(traj.obs), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(traj.log_prob, dist.log_prob(traj.raw_action), rtol=1e-5, atol=1e-5)
+    fresh = normalization.normalize(normalization.init(program.env.observation_size), traj.raw_obs)
+    assert not np.allclose(traj.obs, fresh, atol=1e-3)
+    assert not np.allclose(traj.value, jax.vmap(jax.vmap(program.value(fresh_value)))(traj.obs),
+                           atol=1e-3)
+
+
+@pytest.mark.parametrize("changes, text", [
+    (dict(policy_hidden=(8,)), "policy/value hidden sizes ((16, 16), (16, 16)) there vs "
+                               "((8,), (16, 16)) here"),
+    (dict(arch="small", policy_hidden=None, value_hidden=None), "policy/value hidden sizes"),
+    (dict(squash=False), "squash True there vs False here"),
+    (dict(state_dependent_std=False), "state_dependent_std True there vs False here"),
+    (dict(normalize_obs=False), "normalize_obs True there vs False here"),
+    (dict(env="go1", env_overrides={}), "observation size 11 there vs 34 here; "
+                                        "action size 3 there vs 12 here"),
+])
+def test_warm_start_refuses_other_networks_or_sizes(norm_run, source_dir, changes, text):
+    with pytest.raises(WarmStartError) as err:
+        train(NORM.replace(init_from=str(source_dir), **changes), progress=False)
+    msg = str(err.value)
+    assert text in msg, msg
+    assert msg.startswith(f"TrainConfig.init_from={str(source_dir)!r} cannot warm-start"), msg
+    assert "\n" not in msg
+
+
+def test_warm_start_from_a_dir_without_a_run(tmp_path):
+    with pytest.raises(WarmStartError) as err:
+        train(NORM.replace(init_from=str(tmp_path)), progress=False)
+    assert str(err.value).startswith(f"TrainConfig.init_from={str(tmp_path)!r} is invalid")
+    assert "no finished run" in str(err.value) and "\n" not in str(err.value)
+
+
+def test_warm_started_transfer_run(warm_run, norm_run, source_dir, warm_dir, tmp_path):
+    m, c = warm_run.metrics, warm_run.config
+    assert c.init_from == str(source_dir) and c.env_overrides["ramp_angle"] == 0.15
+    progress = np.arange(ITERS) / ITERS
+    np.testing.assert_allclose(m["clip_eps"], 0.3 + (0.1 - 0.3) * progress, rtol=1e-6)
+    np.testing.assert_allclose(m["learning_rate"], 1e-3 * 0.5 * (1 + np.cos(np.pi * progress)),
+                               rtol=1e-5, atol=1e-9)
+    for k in ("policy_loss", "value_loss", "approx_kl", "rollout_reward", "return_std"):
+        assert np.all(np.isfinite(m[k])), k
+    assert np.isfinite(warm_run.final_return)
+    np.testing.assert_array_equal(m["env_steps"], (np.arange(ITERS) + 1) * c.batch_size)
+    # both normalisers carried on from the source's statistics
+    for k in ("obs_stats", "reward_stats"):
+        assert float(warm_run.params[k].count) == float(norm_run.params[k].count) + 1024 == 2048, k
+    # the run directory reloads without reading the source again
+    cfg = json.loads((warm_dir / "config.json").read_text())
+    assert cfg["init_from"] == str(source_dir)
+    copy = tmp_path / "copy"
+    shutil.copytree(warm_dir, copy)
+    (copy / "config.json").write_text(json.dumps(dict(cfg, init_from=str(tmp_path / "gone"))))
+    _, params = load_run(copy)
+    assert_trees_equal(params, warm_run.params)
+
+
+def test_sweep_warm_starts_every_job_from_the_same_params(warm_run, source_dir):
+    res = sweep(warm_config(source_dir), {"learning_rate": [1e-3, 3e-4]}, progress=False)
+    a, b = res.metrics
+    single = warm_run.metrics
+    # the first rollout precedes any update: same seed and same start give the same rollout
+    np.testing.assert_allclose(a["rollout_reward"][0], b["rollout_reward"][0], rtol=1e-6)
+    for k in ("rollout_reward", "policy_loss", "value_loss", "clip_eps", "return_std"):
+        np.testing.assert_allclose(a[k], single[k], rtol=1e-4, atol=1e-6, err_msg=k)
+    assert not np.allclose(a["policy_loss"], b["policy_loss"])     # their own learning rates
+    np.testing.assert_array_equal(a["env_steps"], single["env_steps"])
+
+
+def test_env_steps_stay_exact_past_2_31(base_run):
+    """The program counts iterations (int32); env steps are int64 on the host: a state 1e11 env
+    steps in (an int32 step count wraps at 2^31 = 2.1e9) reports them exactly."""
+    program = base_run.program
+    hp = program.config.hparams()
+    state, _ = jax.jit(program.init)(jax.random.PRNGKey(0), hp)
+    per_seg = program.iterations_per_segment
+    big = 100_000_000_000 // BASE.batch_size - per_seg
+    state = state._replace(iteration=jnp.asarray(big, jnp.int32))
+    _, m = jax.jit(program.run_segment)(state, hp)
+    m = program.with_env_steps(jax.device_get(m))
+    assert m["env_steps"].dtype == np.int64
+    np.testing.assert_array_equal(m["env_steps"],
+                                  (big + 1 + np.arange(per_seg, dtype=np.int64)) * BASE.batch_size)
+    assert m["env_steps"][-1] == 100_000_000_000 and m["env_steps"][0] > 2**31

@@ -3,8 +3,8 @@
 ``TrainConfig`` holds everything a run needs. Its fields fall in two groups:
 
 * **static** fields change array shapes or the program (env, backend, algorithm, num_envs, rollout
-  length, epochs, minibatches, network sizes, schedules' kinds). A different value means a
-  different compiled program.
+  length, epochs, minibatches, network sizes, schedules' kinds, reward normalisation, the run a
+  warm start reads). A different value means a different compiled program.
 * **numeric** fields (``NUMERIC_FIELDS``: learning rate, clip epsilon, coefficients, gamma,
   lambda, beta0, max KL, ...) become a :class:`HParams` pytree of arrays that the compiled training
   program takes as an *argument*, so ``jax.vmap`` runs many of them (and many seeds) at once.
@@ -28,8 +28,7 @@ from walkerjax.algos.bc import BC_LOSSES
 from walkerjax.networks import ARCHITECTURES
 
 ALGOS = ("ppo", "trpo", "bc")
-LR_SCHEDULES = ("constant", "linear", "cosine")
-ENT_SCHEDULES = ("constant", "linear", "cosine")
+LR_SCHEDULES = ENT_SCHEDULES = CLIP_SCHEDULES = ("constant", "linear", "cosine")
 BETA_SCHEDULES = ("linear", "exponential")
 
 
@@ -38,6 +37,7 @@ class HParams(NamedTuple):
 
     learning_rate: Any
     clip_eps: Any
+    clip_eps_final: Any
     vf_coef: Any
     ent_coef: Any
     ent_coef_final: Any
@@ -45,6 +45,7 @@ class HParams(NamedTuple):
     gae_lambda: Any
     max_grad_norm: Any
     reward_scale: Any
+    reward_clip: Any
     beta0: Any
     beta_decay: Any
     max_kl: Any
@@ -83,9 +84,11 @@ class TrainConfig:
     init_std: float = 0.5
     normalize_obs: bool = True
     normalize_advantage: bool = True
+    normalize_reward: bool = False           # divide rewards by a running discounted-return std (SB3 VecNormalize)
     # --- schedules (static kinds) --------------------------------------------------------------------
     lr_schedule: str = "constant"
     ent_schedule: str = "constant"           # entropy coefficient from ent_coef to ent_coef_final
+    clip_schedule: str = "constant"          # PPO clip epsilon from clip_eps to clip_eps_final
     beta_schedule: str = "linear"
     # --- TRPO (static) -------------------------------------------------------------------------------
     cg_iters: int = 10
@@ -97,16 +100,20 @@ class TrainConfig:
     bc_epochs: int = 20
     bc_batch_size: int = 256
     bc_holdout: float = 0.1                  # fraction of expert data held out for R^2
+    # --- warm start (static) -------------------------------------------------------------------------
+    init_from: str | None = None             # a train() run directory: start from its policy, value, normalisers
     # --- numeric hyperparameters (traced; see HParams) -------------------------------------------------
     learning_rate: float = 3e-4
     clip_eps: float = 0.2
+    clip_eps_final: float = 0.0              # clip epsilon at the end of a linear / cosine clip_schedule
     vf_coef: float = 0.5
     ent_coef: float = 1e-3
     ent_coef_final: float = 1e-3
     gamma: float = 0.99
     gae_lambda: float = 0.95
     max_grad_norm: float = 0.5
-    reward_scale: float = 1.0
+    reward_scale: float = 1.0                # multiplies the learner's (normalised, when normalize_reward) reward
+    reward_clip: float = 10.0                # normalize_reward: normalised rewards are clipped to +-reward_clip
     beta0: float = 0.0                       # imitation weight at the start (0: no imitation term)
     beta_decay: float = 0.5                  # linear: fraction of training until beta = 0; exponential: e-folding fraction
     max_kl: float = 0.01
@@ -173,7 +180,8 @@ class TrainConfig:
         if self.arch not in ARCHITECTURES:
             bad("arch", f"choose one of {sorted(ARCHITECTURES)}")
         for f, options in (("lr_schedule", LR_SCHEDULES), ("ent_schedule", ENT_SCHEDULES),
-                           ("beta_schedule", BETA_SCHEDULES), ("bc_loss", BC_LOSSES)):
+                           ("clip_schedule", CLIP_SCHEDULES), ("beta_schedule", BETA_SCHEDULES),
+                           ("bc_loss", BC_LOSSES)):
             if getattr(self, f) not in options:
                 bad(f, f"choose one of {options}")
         for f in ("num_envs", "rollout_length", "epochs", "minibatches", "segments", "cg_iters",
@@ -192,12 +200,12 @@ class TrainConfig:
             v = getattr(self, f)
             if v is None or isinstance(v, (str, bytes)):
                 bad(f, "must be a number")
-        positive = ("learning_rate", "clip_eps", "max_grad_norm", "reward_scale", "max_kl",
-                    "bc_learning_rate", "init_std", "beta_decay")
+        positive = ("learning_rate", "clip_eps", "max_grad_norm", "reward_scale", "reward_clip",
+                    "max_kl", "bc_learning_rate", "init_std", "beta_decay")
         for f in positive:
             if not getattr(self, f) > 0:
                 bad(f, "must be > 0")
-        for f in ("vf_coef", "ent_coef", "ent_coef_final", "beta0", "cg_damping"):
+        for f in ("vf_coef", "ent_coef", "ent_coef_final", "clip_eps_final", "beta0", "cg_damping"):
             if not getattr(self, f) >= 0:
                 bad(f, "must be >= 0")
         for f in ("gamma", "gae_lambda"):
@@ -211,6 +219,13 @@ class TrainConfig:
             bad("episode_seconds", "must be > 0 or None")
         if not isinstance(self.env_overrides, Mapping):
             bad("env_overrides", "must be a mapping of env constructor options")
+        if self.init_from is not None:
+            if not isinstance(self.init_from, str) or not self.init_from:
+                bad("init_from", "must be a run directory written by train (a path), or None")
+            for f, clash in (("bc_init", self.bc_init), ("algo", self.algo == "bc")):
+                if clash:
+                    bad("init_from", f"cannot be combined with {f}={getattr(self, f)!r} "
+                                     "(both set the initial policy); leave one of them unset")
         return self
 
 

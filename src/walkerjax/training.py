@@ -2,8 +2,9 @@
 
 :class:`Program` is built once per *static* configuration. It exposes two pure functions,
 
-* ``init(key, hparams) -> TrainState`` (networks, optimiser, normaliser, envs; behaviour cloning
-  on FSM expert data first when ``bc_init``), and
+* ``init(key, hparams, start=None) -> TrainState`` (networks, optimiser, normalisers, envs;
+  behaviour cloning on FSM expert data first when ``bc_init``; with ``start``, a warm start's
+  params dict, the networks and normaliser statistics are those instead), and
 * ``run_segment(state, hparams) -> (state, metrics)``: ``lax.scan`` over training iterations,
 
 both jit-able and vmappable over ``(key, hparams)``: :func:`walkerjax.train` calls them for one
@@ -17,6 +18,7 @@ from typing import Any, NamedTuple
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
 
 from walkerjax import normalization
@@ -29,14 +31,20 @@ from walkerjax.envs import make_env
 from walkerjax.networks import GaussianPolicy, ValueNet
 
 
+# What a run hands on (TrainResult.params, params/ of a run directory, a warm start's source).
+PARAM_KEYS = ("policy", "value", "obs_stats", "reward_stats")
+
+
 class TrainState(NamedTuple):
     policy: Any                    # array leaves of the GaussianPolicy
     value: Any                     # array leaves of the ValueNet
     opt_state: Any
     obs_stats: normalization.RunningStats
+    reward_stats: normalization.RunningStats   # of the discounted returns (size 1; normalize_reward)
+    returns: jax.Array             # per-env discounted return accumulator (normalize_reward)
     env_state: Any                 # batched env State
     key: jax.Array
-    iteration: jax.Array           # completed training iterations
+    iteration: jax.Array           # completed training iterations (int32; env steps: with_env_steps)
     episode: dict                  # latest mean return / length / distance of completed episodes
 
 
@@ -140,12 +148,20 @@ class Program:
         return policy, ValueNet(obs, val_hidden, kv)
 
     # --- init ------------------------------------------------------------------------------------
-    def init(self, key: jax.Array, hp: HParams) -> tuple[TrainState, dict]:
-        """Initial train state (and behaviour-cloning metrics, empty without BC)."""
+    def init(self, key: jax.Array, hp: HParams, start: dict | None = None) -> tuple[TrainState, dict]:
+        """Initial train state (and behaviour-cloning metrics, empty without BC).
+
+        ``start`` (a params dict with :data:`PARAM_KEYS`, from :func:`walkerjax.train.load_warm_start`)
+        is a warm start: its policy, value and normaliser statistics replace the fresh ones (and
+        the statistics keep updating). The optimiser, the envs and the return accumulator start
+        fresh either way; the env keys are those of a fresh run with the same seed."""
         c = self.config
         k_net, k_env, k_bc, key = jax.random.split(key, 4)
-        policy, value = (eqx.filter(m, eqx.is_array) for m in self._make_networks(k_net))
-        obs_stats = normalization.init(self.env.observation_size)
+        if start is None:
+            policy, value = (eqx.filter(m, eqx.is_array) for m in self._make_networks(k_net))
+            obs_stats, reward_stats = normalization.init(self.env.observation_size), normalization.init(1)
+        else:
+            policy, value, obs_stats, reward_stats = (start[k] for k in PARAM_KEYS)
         bc_metrics = {}
         if c.bc_init or c.algo == "bc":
             policy, obs_stats, bc_metrics = self.behaviour_cloning(k_bc, policy, hp)
@@ -155,9 +171,15 @@ class Program:
             opt_state = _adam(hp.max_grad_norm, hp.learning_rate).init((policy, value))
         env_state = jax.vmap(self.env.reset)(jax.random.split(k_env, c.num_envs))
         nan = jnp.full((), jnp.nan)
-        state = TrainState(policy, value, opt_state, obs_stats, env_state, key,
-                           jnp.zeros((), jnp.int32), {"return": nan, "length": nan, "distance": nan})
+        state = TrainState(policy, value, opt_state, obs_stats, reward_stats, jnp.zeros(c.num_envs),
+                           env_state, key, jnp.zeros((), jnp.int32),
+                           {"return": nan, "length": nan, "distance": nan})
         return state, bc_metrics
+
+    @staticmethod
+    def params(ts: TrainState) -> dict:
+        """The :data:`PARAM_KEYS` entries of a train state."""
+        return {k: getattr(ts, k) for k in PARAM_KEYS}
 
     # --- behaviour cloning -----------------------------------------------------------------------
     def collect_expert(self, key, num_steps: int):
@@ -258,7 +280,12 @@ class Program:
         c = self.config
         progress = ts.iteration.astype(jnp.float32) / self.total_iterations
         ts, traj = self._rollout(ts)
-        adv, target = gae(traj.reward * hp.reward_scale, traj.value, traj.next_value,
+        reward = traj.reward
+        if c.normalize_reward:      # the training gamma, as RL-Zoo sets VecNormalize's
+            reward_stats, returns, reward = normalization.normalize_rewards(
+                ts.reward_stats, ts.returns, traj.reward, traj.done, hp.gamma, hp.reward_clip)
+            ts = ts._replace(reward_stats=reward_stats, returns=returns)
+        adv, target = gae(reward * hp.reward_scale, traj.value, traj.next_value,
                           traj.termination, traj.done, hp.gamma, hp.gae_lambda)
         flat = lambda x: x.reshape((-1,) + x.shape[2:])
         batch = PPOBatch(flat(traj.obs), flat(traj.raw_action), flat(traj.log_prob), flat(adv),
@@ -273,22 +300,33 @@ class Program:
         episode = self._episode_stats(ts, traj)
         ts = ts._replace(key=key, obs_stats=obs_stats, iteration=ts.iteration + 1, episode=episode)
         metrics = dict(upd_metrics,
-                       env_steps=ts.iteration * c.batch_size,
+                       iteration=ts.iteration,      # -> env_steps on the host (with_env_steps)
                        episode_return=episode["return"], episode_length=episode["length"],
                        episode_distance=episode["distance"],
                        rollout_reward=jnp.mean(traj.reward), learning_rate=lr,
                        episodes_completed=jnp.sum(traj.done))
+        if c.normalize_reward:
+            metrics["return_std"] = jnp.sqrt(ts.reward_stats.var[0])
         return ts, metrics
+
+    def with_env_steps(self, metrics: dict) -> dict:
+        """Host (numpy) metrics with the program's int32 ``iteration`` count replaced, in place,
+        by ``env_steps`` as int64: exact far beyond 2^31 steps (int32 inside the program would
+        wrap there, float32 would round)."""
+        return {("env_steps" if k == "iteration" else k):
+                (np.asarray(v, np.int64) * self.config.batch_size if k == "iteration" else v)
+                for k, v in metrics.items()}
 
     def _ppo_update(self, ts, batch: PPOBatch, hp, lr, progress, key):
         c = self.config
         ent = schedule(c.ent_schedule, hp.ent_coef, hp.ent_coef_final, progress)
+        clip = schedule(c.clip_schedule, hp.clip_eps, hp.clip_eps_final, progress)
         beta = imitation_weight(c.beta_schedule, hp.beta0, hp.beta_decay, progress)
         tx = _adam(hp.max_grad_norm, lr)
 
         def loss_fn(params, mb, k):
             pol, val = params
-            return ppo_loss(self.policy(pol), self.value(val), mb, k, clip_eps=hp.clip_eps,
+            return ppo_loss(self.policy(pol), self.value(val), mb, k, clip_eps=clip,
                             vf_coef=hp.vf_coef, ent_coef=ent, imitation_coef=beta,
                             normalize_advantage=c.normalize_advantage)
 
@@ -299,7 +337,7 @@ class Program:
         (params, opt_state), m = jax.lax.scan(epoch, ((ts.policy, ts.value), ts.opt_state),
                                               jax.random.split(key, c.epochs))
         metrics = jax.tree.map(jnp.mean, m)
-        metrics.update(imitation_weight=beta, ent_coef=ent)
+        metrics.update(imitation_weight=beta, ent_coef=ent, clip_eps=clip)
         return ts._replace(policy=params[0], value=params[1], opt_state=opt_state), metrics
 
     def _trpo_update(self, ts, batch: PPOBatch, hp, lr, key):
