@@ -1,0 +1,30 @@
+# BipedalWalker-v3 (normal terrain) with PPO, the recipe of the original study: tanh-squashed
+# Gaussian with state-dependent std, entropy coefficient annealed to 0, running observation and
+# reward normalisation, advantage standardisation, cosine learning-rate decay.
+#   walkerjax train bipedal_walker --config examples/bipedal_walker.yaml --out runs/bw_normal
+# GPU scale as written (4096 envs); on a CPU use e.g. --set num_envs=32 rollout_length=128.
+env: bipedal_walker
+algo: ppo
+total_steps: 50000000
+num_envs: 4096
+rollout_length: 32
+epochs: 4
+minibatches: 8
+segments: 20
+policy_hidden: [256, 256]
+value_hidden: [256, 256]
+state_dependent_std: true
+squash: true
+init_std: 0.5
+normalize_obs: true
+normalize_advantage: true
+normalize_reward: true
+learning_rate: 3.0e-4
+lr_schedule: cosine
+clip_eps: 0.2
+gamma: 0.99
+gae_lambda: 0.95
+ent_coef: 1.0e-3
+ent_coef_final: 0.0
+ent_schedule: linear
+max_grad_norm: 0.5

@@ -1,0 +1,31 @@
+# BipedalWalkerHardcore-v3 with PPO, warm-started from a normal-terrain run (the original study's
+# transfer: smaller learning rate, larger clip epsilon); from scratch: --set init_from=None.
+# Same recipe as examples/bipedal_walker.yaml otherwise.
+#   walkerjax train bipedal_walker_hardcore --config examples/bipedal_walker_hardcore.yaml --out runs/bw_hardcore
+# GPU scale as written (4096 envs); on a CPU use e.g. --set num_envs=32 rollout_length=128.
+env: bipedal_walker_hardcore
+init_from: runs/bw_normal
+algo: ppo
+total_steps: 100000000
+num_envs: 4096
+rollout_length: 32
+epochs: 4
+minibatches: 8
+segments: 20
+policy_hidden: [256, 256]
+value_hidden: [256, 256]
+state_dependent_std: true
+squash: true
+init_std: 0.5
+normalize_obs: true
+normalize_advantage: true
+normalize_reward: true
+learning_rate: 1.0e-4
+lr_schedule: cosine
+clip_eps: 0.3
+gamma: 0.99
+gae_lambda: 0.95
+ent_coef: 1.0e-3
+ent_coef_final: 0.0
+ent_schedule: linear
+max_grad_norm: 0.5
