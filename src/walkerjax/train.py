@@ -73,8 +73,7 @@ def train(config: TrainConfig, *, progress: bool | None = None,
     start = load_warm_start(program)
     out = Path(c.out_dir) if c.out_dir else None
     if out:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "config.json").write_text(json.dumps(c.to_dict(), indent=2, default=str))
+        save_run(c, None, out)
         (out / "run_info.json").write_text(json.dumps(run_info(), indent=2))
 
     init, t_init = _compile(program.init, key, hp, start)
@@ -148,7 +147,7 @@ def _finish(program, state: TrainState, metrics, bc_metrics, compile_s, sps, t_s
     result = TrainResult(program.config, params, metrics, bc_metrics, compile_s, sps,
                          time.perf_counter() - t_start, program)
     if out:
-        ckpt.save_params(out, params)
+        save_run(program.config, params, out)
         summary = {"final_return": result.final_return, "compile_seconds": compile_s,
                    "steps_per_second": sps, "wall_seconds": result.wall_seconds}
         if metrics:
@@ -178,6 +177,18 @@ def _load_params(program: Program, run_dir: Path) -> dict:
     params = ckpt.load_params(run_dir, program.params(state))
     params.setdefault("reward_stats", normalization.init(1))   # runs saved before reward stats
     return params
+
+
+def save_run(config: TrainConfig, params: dict | None, out: str | Path) -> Path:
+    """Writes a run directory: ``config.json`` and, with ``params``, ``params/`` (orbax). Such a
+    directory is what :func:`load_run`, ``walkerjax eval`` and ``init_from`` read; a sweep job's
+    ``(config, params)`` becomes one this way."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.json").write_text(json.dumps(config.to_dict(), indent=2, default=str))
+    if params is not None:
+        ckpt.save_params(out, params)
+    return out
 
 
 def load_run(run_dir: str | Path) -> tuple[Program, dict]:

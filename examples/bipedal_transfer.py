@@ -1,0 +1,130 @@
+"""BipedalWalker with PPO: normal terrain from scratch, hardcore from scratch, and hardcore
+warm-started from each normal policy (smaller learning rate, larger clip epsilon), seeds vmapped.
+
+    python examples/bipedal_transfer.py --out runs/bipedal_transfer            # GPU scale
+    python examples/bipedal_transfer.py --num-envs 32 --rollout-length 128 \\
+        --normal-steps 3000000 --hardcore-steps 3000000 --out runs/bipedal_cpu   # CPU scale
+
+The recipe is ``examples/bipedal_walker.yaml`` / ``bipedal_walker_hardcore.yaml``. Every phase is
+one ``walkerjax.sweep`` call (seeds, and for the transfer the learning rate x clip epsilon grid);
+each job's final policy is evaluated like the field reports it: ``--eval-episodes`` deterministic
+episodes on fresh terrain, mean +- std of the Gymnasium return and the fraction reaching the
+finish. Writes ``transfer.json`` (every job's evaluation and curves' summary), ``curves.npz``,
+``curves.png`` and a run directory per normal seed (``normal_seed<S>/``, usable as ``init_from``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+import walkerjax as wj
+from walkerjax.config import load_config
+from walkerjax.evaluation import evaluate
+from walkerjax.train import save_run
+from walkerjax.training import Program
+
+EXAMPLES = Path(__file__).resolve().parent
+
+
+def phase(name: str, config, grid: dict, eval_episodes: int, log) -> list[dict]:
+    """One sweep; returns a row per job with its grid values, evaluation and curve."""
+    log(f"--- {name}: {config.env}, grid {grid}, {config.total_steps:,} steps per job")
+    t = time.perf_counter()
+    result = wj.sweep(config, grid, keep_params=True, progress=True)
+    wall = time.perf_counter() - t
+    rows = []
+    for row, cfg, params, metrics in zip(result.rows, result.configs, result.params,
+                                         result.metrics):
+        summary, _ = evaluate(cfg.env, Program(cfg).policy_fn(params), episodes=eval_episodes,
+                              seed=10_000 + cfg.seed)
+        rows.append({"phase": name, **{k: row[k] for k in grid}, "eval": summary,
+                     "env_steps": np.asarray(metrics["env_steps"]).tolist(),
+                     "episode_return": np.asarray(metrics["episode_return"]).tolist(),
+                     "config": cfg, "params": params})
+        log(f"{name} {dict((k, row[k]) for k in grid)}: return {summary['mean_return']:.1f} "
+            f"+- {summary['std_return']:.1f}, finish {summary['finish_rate']:.2f}, "
+            f"falls {summary['fall_rate']:.2f}")
+    log(f"{name}: {wall:.0f} s wall (compile {result.compile_seconds:.0f} s), "
+        f"{result.steps_per_second:,.0f} env steps/s over all jobs")
+    for r in rows:
+        r["wall_seconds"] = wall
+    return rows
+
+
+def run(args, log=print) -> dict:
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    shape = dict(num_envs=args.num_envs, rollout_length=args.rollout_length, segments=args.segments,
+                 checkpoint=False)
+    normal = load_config(EXAMPLES / "bipedal_walker.yaml").replace(
+        total_steps=args.normal_steps, **shape)
+    # From scratch, hardcore gets the normal recipe; the transfer its own (smaller lr, larger clip).
+    scratch = normal.replace(env="bipedal_walker_hardcore", total_steps=args.hardcore_steps)
+    transfer = load_config(EXAMPLES / "bipedal_walker_hardcore.yaml").replace(
+        total_steps=args.hardcore_steps, **shape)
+    rows = phase("normal", normal, {"seed": args.seeds}, args.eval_episodes, log)
+    sources = []
+    for r in rows:
+        src = out / f"normal_seed{r['seed']}"
+        save_run(r["config"], r["params"], src)
+        sources.append(src)
+    rows += phase("hardcore_scratch", scratch, {"seed": args.seeds}, args.eval_episodes, log)
+    for seed, src in zip(args.seeds, sources):
+        warm = transfer.replace(init_from=str(src), seed=seed)
+        rows += phase(f"hardcore_transfer_from_seed{seed}", warm,
+                      {"learning_rate": args.transfer_lrs, "clip_eps": args.transfer_clips},
+                      args.eval_episodes, log)
+    report = [{k: v for k, v in r.items() if k not in ("config", "params", "env_steps",
+                                                        "episode_return")} for r in rows]
+    (out / "transfer.json").write_text(json.dumps(report, indent=2, default=float))
+    np.savez(out / "curves.npz", **{f"{r['phase']}_{i}_{k}": np.asarray(r[k])
+                                   for i, r in enumerate(rows) for k in ("env_steps",
+                                                                         "episode_return")})
+    _plot(rows, out / "curves.png")
+    log(f"wrote {out / 'transfer.json'}, curves.npz, curves.png")
+    return {"rows": report}
+
+
+def _plot(rows: list[dict], path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(7, 4))
+    colours = {"normal": "tab:blue", "hardcore_scratch": "tab:red"}
+    for r in rows:
+        c = colours.get(r["phase"], "tab:green")
+        ax.plot(np.asarray(r["env_steps"]) / 1e6, r["episode_return"], color=c, alpha=0.7,
+                label=r["phase"] if r["phase"] in colours else "hardcore transfer")
+    handles, labels = ax.get_legend_handles_labels()
+    unique = dict(zip(labels, handles))
+    ax.legend(unique.values(), unique.keys())
+    ax.axhline(300, color="k", ls=":", lw=1)
+    ax.set(xlabel="env steps per job [M]", ylabel="training episode return",
+           title="BipedalWalker PPO: normal, hardcore from scratch, hardcore by transfer")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", default="runs/bipedal_transfer")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--num-envs", type=int, default=4096)
+    p.add_argument("--rollout-length", type=int, default=32)
+    p.add_argument("--segments", type=int, default=10)
+    p.add_argument("--normal-steps", type=int, default=50_000_000)
+    p.add_argument("--hardcore-steps", type=int, default=100_000_000)
+    p.add_argument("--transfer-lrs", type=float, nargs="+", default=[1e-4, 3e-5])
+    p.add_argument("--transfer-clips", type=float, nargs="+", default=[0.3, 0.4])
+    p.add_argument("--eval-episodes", type=int, default=100)
+    run(p.parse_args())
+
+
+if __name__ == "__main__":
+    main()
