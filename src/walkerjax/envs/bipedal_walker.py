@@ -65,6 +65,9 @@ HULL_DENSITY, LEG_DENSITY = 5.0, 1.0
 LEG_FRICTION = math.sqrt(0.2 * 2.5)      # Box2D mixes friction as sqrt(f1 f2)
 HIP_RANGE, KNEE_RANGE = (-0.8, 1.1), (-1.6, -0.1)
 CONTACT_DISTANCE = 2 * contacts.SKIN      # Box2D: polygon radius + edge radius
+# Box2D's rigid contacts rest b2_linearSlop (0.005 m) inside CONTACT_DISTANCE, so its foot flag
+# never flickers while a foot stands; MuJoCo's soft contacts rest at it, so the flag gets the slop.
+FOOT_FLAG_DISTANCE = CONTACT_DISTANCE + 0.005
 FINISH_X = (bt.TERRAIN_LENGTH - bt.TERRAIN_GRASS) * bt.TERRAIN_STEP
 INIT_X = bt.TERRAIN_STEP * bt.TERRAIN_STARTPAD / 2
 # Box2D's joint angles [hip0, knee0, hip1, knee1] after Gymnasium's reset step (seed-independent
@@ -336,7 +339,7 @@ class BipedalWalker(MjxEnv):
         c, s = jnp.cos(q[2]), jnp.sin(q[2])
         r = jnp.array([[c, -s], [s, c]]) @ self._hull_com
         v_com = v[:2] + v[2] * jnp.array([-r[1], r[0]])
-        contact = jnp.stack([bt.touches(terrain, polys[k], CONTACT_DISTANCE) for k in (1, 3)])
+        contact = jnp.stack([bt.touches(terrain, polys[k], FOOT_FLAG_DISTANCE) for k in (1, 3)])
         hull = _transform(HULL_POLY.astype(np.float32), q[:2], q[2])
         hull_touch = bt.touches(terrain, hull, CONTACT_DISTANCE)
         joints = box2d_joint_angles(q)
