@@ -4,7 +4,6 @@ bad input. Gymnasium's own numbers come from ``benchmarks/gymnasium_bipedal_refe
 (``benchmarks/gymnasium_bipedal_reference.py``) or from Box2D directly."""
 
 import json
-import math
 from pathlib import Path
 
 import jax

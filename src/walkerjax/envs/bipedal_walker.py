@@ -254,7 +254,7 @@ class BipedalWalker(MjxEnv):
         push = jax.random.uniform(k_push, (), minval=-INITIAL_RANDOM, maxval=INITIAL_RANDOM)
         qvel = jnp.zeros(self.mj_model.nv).at[0].set(push / FPS / self._total_mass)
         data = self._data_at(self._qpos0, qvel, terrain)
-        obs, touched = self._observe(data, terrain)
+        obs, _ = self._observe(data, terrain)
         zero = jnp.zeros(())
         info = {"terrain": terrain, "shaping": self._shaping(data.qpos),
                 "heuristic": heur.initial_state()}
