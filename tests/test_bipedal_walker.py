@@ -105,7 +105,8 @@ def test_observation_formulas_on_the_same_state_as_box2d(env):
     state = env.reset(jax.random.PRNGKey(0))
     data = state.pipeline_state.replace(qpos=jnp.asarray(qpos, jnp.float32),
                                         qvel=jnp.asarray(qvel, jnp.float32))
-    obs = np.asarray(env.unwrapped._observe(data, state.info["terrain"])[0])
+    obs = np.asarray(env.unwrapped._observe(data, state.info["terrain"], jnp.array([True, False]))[0])
+    assert obs[[8, 13]].tolist() == [1.0, 0.0]      # the flags given, in their slots
     j = genv.joints
     expected = [hull.angle, 2.0 * hull.angularVelocity / 50, 0.3 * v_com[0] * (600 / 30) / 50,
                 0.3 * v_com[1] * (400 / 30) / 50, j[0].angle, j[0].speed / 4, j[1].angle + 1.0,
@@ -163,6 +164,82 @@ def test_motor_speed_saturates_like_box2d(env, rollout, joint, sign):
     assert free[first] and abs(ref["speed"][first]) == pytest.approx(speed, rel=0.02)
     assert sign * v[first] == pytest.approx(speed, rel=0.02)
     assert np.all(np.abs(v[free]) <= speed * 1.02)
+
+
+@pytest.mark.parametrize("joint,sign", [(0, 1.0), (2, 1.0), (1, 1.0)])
+def test_joint_limits_act_like_box2ds(env, rollout, joint, sign):
+    """Box2D engages a revolute limit only when a step starts at or past it: the joint overshoots
+    in the step it crosses the limit, then rests 2 degrees (b2_angularSlop) past it. Driven into
+    a limit at full speed, walkerjax's joint does both (the crossing step moves at full motor
+    speed), and rests at Box2D's angle."""
+    ref = next(r for r in REFERENCE["motor_saturation"]
+               if r["joint"] == bw.JOINTS[joint] and r["action"] == sign)
+    lo, hi = bw.LIMITS[joint]
+    limit = hi if sign > 0 else lo
+    a = jnp.zeros((20, 4)).at[:, joint].set(sign)
+    _, (q, _, _, _, _) = rollout(env.reset(jax.random.PRNGKey(0)), a)
+    q = np.asarray(bw.box2d_joint_angles(np.asarray(q)))[:, joint]
+    box2d = np.asarray(ref["angle"][:20])
+    for trace in (q, box2d):
+        past = sign * (trace - limit)
+        k = 1 + int(np.argmax((past[1:] > 0) & (past[:-1] <= 0)))   # the step crossing it ...
+        assert sign * (trace[k] - trace[k - 1]) == pytest.approx(bw.SPEEDS[joint] / bw.FPS, rel=0.1)
+        np.testing.assert_allclose(past[-6:], bw.ANGULAR_SLOP, atol=0.012)   # ... then the rest
+    np.testing.assert_allclose(q[-6:], box2d[-6:], atol=0.012)
+
+
+def _box2d_feet(g) -> np.ndarray:
+    """(2, 4, 2) world polygons of a Gymnasium walker's lower legs, as Box2D holds them (its
+    joints may stretch by up to b2_linearSlop, so forward kinematics would be mm off)."""
+    return np.array([[tuple(leg.transform * v) for v in leg.fixtures[0].shape.vertices]
+                     for leg in (g.legs[1], g.legs[3])])
+
+
+def test_foot_flags_replay_box2ds_contact_events(env, monkeypatch):
+    """Gymnasium's foot flag follows Box2D's Begin/EndContact events per (leg, terrain edge) pair,
+    not whether the foot is on the ground. Replayed on Box2D's own heuristic trajectories (its
+    poses, Box2D's contact distance), walkerjax's rule gives Box2D's flag in >= 95% of steps;
+    plain proximity, the obvious alternative, in about 89%."""
+    import gymnasium as gym
+    from gymnasium.envs.box2d import bipedal_walker as gbw
+    monkeypatch.setattr(bw, "FOOT_FLAG_DISTANCE", bw.CONTACT_DISTANCE)   # Box2D's rest depth
+    monkeypatch.setattr(bw, "FOOT_IMPACT_DISTANCE", bw.CONTACT_DISTANCE + 0.005)
+    inner = env.unwrapped
+    base = inner.reset(jax.random.PRNGKey(0))
+
+    @jax.jit
+    def replay(feet, terrain, flag0):
+        def step(carry, feet):
+            flags, near, touching = carry
+            s = base.replace(obs=base.obs.at[jnp.array([8, 13])].set(flags.astype(jnp.float32)),
+                             info=dict(base.info, terrain=terrain, foot_near=near, foot_touching=touching))
+            flags, near, touching = inner._foot_flags(s, feet)
+            return (flags, near, touching), (flags, jnp.any(near >= 0, -1))
+        near = inner._feet_near(feet[0], terrain)[0]
+        carry = (flag0, near, jnp.concatenate([near, jnp.full_like(near, -1)], -1))
+        return jax.lax.scan(step, carry, feet[1:])[1]
+
+    agree_rule = agree_plain = n = 0
+    for seed in range(6):
+        g = gym.make("BipedalWalker-v3").unwrapped
+        obs, _ = g.reset(seed=seed)
+        h = gbw.BipedalWalkerHeuristics()
+        feet, flags = [_box2d_feet(g)], [obs[[8, 13]] > 0]
+        for _ in range(600):
+            obs, _, terminated, _, _ = g.step(h.step_heuristic(obs))
+            feet.append(_box2d_feet(g))
+            flags.append(obs[[8, 13]] > 0)
+            if terminated:
+                break
+        terrain = base.info["terrain"]._replace(y=jnp.asarray(np.asarray(g.terrain_y, np.float32)))
+        rule, plain = map(np.asarray, replay(jnp.asarray(np.array(feet), jnp.float32), terrain,
+                                             jnp.asarray(flags[0])))
+        truth = np.array(flags[1:])
+        agree_rule += (rule == truth).sum()
+        agree_plain += (plain == truth).sum()
+        n += truth.size
+    assert agree_rule / n >= 0.95, (agree_rule / n, agree_plain / n)
+    assert agree_plain / n <= 0.92, agree_plain / n
 
 
 def test_reward_and_termination_follow_gymnasium(env, rollout):

@@ -109,7 +109,7 @@ class MjxEnv(Env):
         else:
             data = mjx.make_data(self.mjx_model)
         data = data.replace(qpos=qpos, qvel=qvel, ctrl=jnp.zeros(self.mj_model.nu))
-        return mjx.forward(self.mjx_model, data) if forward else data if forward else data
+        return mjx.forward(self.mjx_model, data) if forward else data
 
     def physics_step(self, data: Any, ctrl: jax.Array,
                      on_substep: Callable[[Any, Any], Any] | None = None, carry: Any = None,

@@ -208,18 +208,20 @@ def _n_boxes(span: float) -> int:
 
 
 def _segments(terrain: Terrain, x0, span: float | None):
-    """Segment endpoints (n, 2) a, b covering x >= x0 over ``span`` (all 199 if span is None)."""
+    """Segment endpoints (n, 2) a, b covering x >= x0 over ``span`` (all 199 if span is None),
+    and their indices (n,)."""
     pts = jnp.stack([terrain.x, terrain.y], -1)
+    start = 0
     if span is not None:
         n = _n_segments(span)
         first = jnp.floor((x0 - _SLACK) / _S).astype(jnp.int32) - 1
         start = jnp.clip(first, 0, TERRAIN_LENGTH - 1 - n)
         pts = jax.lax.dynamic_slice_in_dim(pts, start, n + 1)
-    return pts[:-1], pts[1:]
+    return pts[:-1], pts[1:], start + jnp.arange(pts.shape[0] - 1)
 
 
 def _boxes(terrain: Terrain, x0, span: float | None):
-    """Boxes (lo, hi, valid) that can meet x in [x0, x0 + span] (all slots if span is None)."""
+    """Boxes (lo, hi, slot ids) that can meet x in [x0, x0 + span] (all slots if span is None)."""
     ids = jnp.arange(MAX_BOXES)
     lo, hi = terrain.box_lo, terrain.box_hi
     if span is not None:
@@ -229,7 +231,7 @@ def _boxes(terrain: Terrain, x0, span: float | None):
         lo = jax.lax.dynamic_slice_in_dim(lo, start, n)
         hi = jax.lax.dynamic_slice_in_dim(hi, start, n)
         ids = jax.lax.dynamic_slice_in_dim(ids, start, n)
-    return lo, hi, ids < terrain.box_count
+    return lo, hi, ids
 
 
 # -------------------------------------------------------------------------------------------- lidar
@@ -283,9 +285,9 @@ def lidar(terrain: Terrain, origin: jax.Array, *, windowed: bool = True) -> jax.
     p = jnp.asarray(origin, _F32)
     d = jnp.asarray(_RAY_D, _F32)
     span = LIDAR_RANGE if windowed else None
-    a, b = _segments(terrain, p[0], span)
-    lo, hi, valid = _boxes(terrain, p[0], span)
-    return jnp.minimum(_ray_segments(p, d, a, b), _ray_boxes(p, d, lo, hi, valid))
+    a, b, _ = _segments(terrain, p[0], span)
+    lo, hi, ids = _boxes(terrain, p[0], span)
+    return jnp.minimum(_ray_segments(p, d, a, b), _ray_boxes(p, d, lo, hi, ids < terrain.box_count))
 
 
 # ------------------------------------------------------------------------------------------ touches
@@ -314,40 +316,54 @@ def _in_convex(pts, poly):
     return jnp.all(c >= 0, -1) | jnp.all(c <= 0, -1)
 
 
-def _edges_within(pa, pb, qa, qb, margin):
-    """(n,): is any polygon edge pa-pb (k, 2) within margin of each segment qa-qb (n, 2)?"""
+def _edges_gap(pa, pb, qa, qb):
+    """(n,): distance from the polygon edges pa-pb (k, 2) to each segment qa-qb (n, 2), 0 where
+    they cross."""
     pa, pb = pa[:, None], pb[:, None]            # (k, 1, 2)
     qa, qb = qa[None], qb[None]                  # (1, n, 2)
     d2 = jnp.minimum(jnp.minimum(_seg_dist2(pa, qa, qb), _seg_dist2(pb, qa, qb)),
                      jnp.minimum(_seg_dist2(qa, pa, pb), _seg_dist2(qb, pa, pb)))
-    near = _segs_cross(pa, pb, qa, qb) | (d2 <= margin * margin)
-    return jnp.any(near, 0)
+    d2 = jnp.where(_segs_cross(pa, pb, qa, qb), 0.0, d2)
+    return jnp.sqrt(jnp.min(d2, 0))
+
+
+def feature_gaps(terrain: Terrain, vertices: jax.Array, reach, *, windowed: bool = True,
+                 span: float = LIDAR_RANGE) -> tuple[jax.Array, jax.Array]:
+    """Distances from the convex polygon ``vertices`` (k, 2) to the terrain features near it.
+
+    Returns ``(ids, gap)``, both (n,): int32 feature ids (edge segment ``i`` is ``i``, box slot
+    ``j`` is ``TERRAIN_LENGTH - 1 + j``) and the distance to each (0 on overlap, inf for unused box
+    slots). The n features are a fixed-size window (everything with ``windowed=False``) that holds
+    every feature within ``reach`` of a polygon whose x-extent plus 2*reach is at most ``span``
+    (static; 5.33 m by default, the hull is 2.13 m wide). Box2D keeps contact per (fixture,
+    fixture) pair; this is that per-pair view."""
+    v = jnp.asarray(vertices, _F32)
+    x0 = jnp.min(v[:, 0]) - jnp.asarray(reach, _F32)
+    win = span if windowed else None
+    pa, pb = v, jnp.roll(v, -1, 0)
+
+    a, b, seg_ids = _segments(terrain, x0, win)
+    seg_in = _in_convex(a, v) | _in_convex(b, v)
+    seg_gap = jnp.where(seg_in, 0.0, _edges_gap(pa, pb, a, b))
+
+    lo, hi, box_ids = _boxes(terrain, x0, win)
+    corners = jnp.stack([lo, jnp.stack([hi[:, 0], lo[:, 1]], -1), hi,
+                         jnp.stack([lo[:, 0], hi[:, 1]], -1)], 1)        # (n, 4, 2)
+    ea, eb = corners.reshape(-1, 2), jnp.roll(corners, -1, 1).reshape(-1, 2)
+    edge_gap = _edges_gap(pa, pb, ea, eb).reshape(-1, 4).min(-1)
+    vert_in = jnp.any(jnp.all((v[None] >= lo[:, None]) & (v[None] <= hi[:, None]), -1), -1)
+    box_gap = jnp.where(vert_in | _in_convex(lo, v), 0.0, edge_gap)
+    box_gap = jnp.where(box_ids < terrain.box_count, box_gap, jnp.inf)
+    ids = jnp.concatenate([seg_ids, TERRAIN_LENGTH - 1 + box_ids]).astype(jnp.int32)
+    return ids, jnp.concatenate([seg_gap, box_gap])
 
 
 def touches(terrain: Terrain, vertices: jax.Array, margin, *, windowed: bool = True,
             span: float = LIDAR_RANGE) -> jax.Array:
     """() bool: the convex polygon ``vertices`` (k, 2) is within ``margin`` (>= 0) of an edge
-    segment or a valid box, overlap included. Exact for polygons whose x-extent plus 2*margin is
-    at most ``span`` (static; 5.33 m by default, the hull is 2.13 m wide); ``windowed=False``
-    tests everything.
-    """
-    v = jnp.asarray(vertices, _F32)
-    margin = jnp.asarray(margin, _F32)
-    x0 = jnp.min(v[:, 0]) - margin
-    win = span if windowed else None
-    pa, pb = v, jnp.roll(v, -1, 0)
-
-    a, b = _segments(terrain, x0, win)
-    seg_hit = _edges_within(pa, pb, a, b, margin) | _in_convex(a, v) | _in_convex(b, v)
-
-    lo, hi, valid = _boxes(terrain, x0, win)
-    corners = jnp.stack([lo, jnp.stack([hi[:, 0], lo[:, 1]], -1), hi,
-                         jnp.stack([lo[:, 0], hi[:, 1]], -1)], 1)        # (n, 4, 2)
-    ea, eb = corners.reshape(-1, 2), jnp.roll(corners, -1, 1).reshape(-1, 2)
-    edge_hit = _edges_within(pa, pb, ea, eb, margin).reshape(-1, 4).any(-1)
-    vert_in = jnp.any(jnp.all((v[None] >= lo[:, None]) & (v[None] <= hi[:, None]), -1), -1)
-    box_hit = valid & (edge_hit | vert_in | _in_convex(lo, v))
-    return jnp.any(seg_hit) | jnp.any(box_hit)
+    segment or a valid box, overlap included (see :func:`feature_gaps` for the window)."""
+    _, gap = feature_gaps(terrain, vertices, margin, windowed=windowed, span=span)
+    return jnp.any(gap <= margin)
 
 
 # ---------------------------------------------------------------------------------------- height_at

@@ -65,9 +65,15 @@ HULL_DENSITY, LEG_DENSITY = 5.0, 1.0
 LEG_FRICTION = math.sqrt(0.2 * 2.5)      # Box2D mixes friction as sqrt(f1 f2)
 HIP_RANGE, KNEE_RANGE = (-0.8, 1.1), (-1.6, -0.1)
 CONTACT_DISTANCE = 2 * contacts.SKIN      # Box2D: polygon radius + edge radius
-# Box2D's rigid contacts rest b2_linearSlop (0.005 m) inside CONTACT_DISTANCE, so its foot flag
-# never flickers while a foot stands; MuJoCo's soft contacts rest at it, so the flag gets the slop.
+# A standing foot rests 0.015 m from the ground in Box2D (b2_linearSlop inside CONTACT_DISTANCE)
+# and 0.0195 m here (median over heuristic gaits, both engines): the foot-contact test is shifted
+# by that difference so it has Box2D's margin against flicker.
 FOOT_FLAG_DISTANCE = CONTACT_DISTANCE + 0.005
+# Box2D's continuous collision begins a landing foot's contacts at its time-of-impact pose, 0.01 m
+# deeper than where it comes to rest: every feature within the contact distance there.
+FOOT_IMPACT_DISTANCE = FOOT_FLAG_DISTANCE + 0.005
+# x-extent of a lower leg (its diagonal) plus the reach on both sides: the feature window
+FOOT_SPAN = math.hypot(34 / SCALE, 0.8 * 8 / SCALE) + 2 * FOOT_IMPACT_DISTANCE
 FINISH_X = (bt.TERRAIN_LENGTH - bt.TERRAIN_GRASS) * bt.TERRAIN_STEP
 INIT_X = bt.TERRAIN_STEP * bt.TERRAIN_STARTPAD / 2
 # Box2D's joint angles [hip0, knee0, hip1, knee1] after Gymnasium's reset step (seed-independent
@@ -80,6 +86,8 @@ JOINTS = ("hip0", "knee0", "hip1", "knee1")
 # Gymnasium creates leg i in {-1, +1} at angle 0.05 i and pybox2d then sets each hip's reference
 # angle to it: Box2D's hip angle (observation, limits) is the geometric angle minus +-0.05.
 REFERENCE_ANGLES = np.array([-0.05, 0.0, 0.05, 0.0])
+LIMITS = np.array([HIP_RANGE, KNEE_RANGE, HIP_RANGE, KNEE_RANGE], np.float32)   # Box2D angles
+ANGULAR_SLOP = 2.0 / 180.0 * math.pi      # b2_angularSlop: how far past a limit Box2D lets a joint rest
 # qpos / qvel indices: root (x, z, pitch), then per joint its rotor and clutch hinge (tree order)
 ROTOR_IDX = np.array([3, 5, 7, 9])
 CLUTCH_IDX = ROTOR_IDX + 1
@@ -166,9 +174,9 @@ def mjcf(timestep: float, iterations: int, ls_iterations: int) -> str:
                          f'<geom name="vertex{edge_id}" type="sphere" size="{contacts.SKIN}" rgba="0 0 0 0" group="4"/></body>')
             pairs.append(f'<pair geom1="{LEG_BODIES[k]}_e{j}" geom2="vertex{edge_id}"/>')
             edge_id += 1
-    ranges = {j: (lo + ref, hi + ref) for j, (lo, hi), ref in
-              zip(JOINTS, (HIP_RANGE, KNEE_RANGE, HIP_RANGE, KNEE_RANGE), REFERENCE_ANGLES)}
-    tendons = "".join(f'<fixed name="{j}" limited="true" range="{lo:.4f} {hi:.4f}">'
+    ranges = {j: (lo + ref, hi + ref) for j, (lo, hi), ref in zip(JOINTS, LIMITS, REFERENCE_ANGLES)}
+    tendons = "".join(f'<fixed name="{j}" limited="true" range="{lo:.4f} {hi:.4f}" '
+                      f'solreflimit="{2 * timestep} 1" solimplimit="0.998 0.998 0.001">'
                       f'<joint joint="{j}_rotor" coef="1"/><joint joint="{j}" coef="1"/></fixed>'
                       for j, (lo, hi) in ranges.items())
     motors = "".join(f'<velocity name="{j}" joint="{j}_rotor" kv="{ROTOR_ARMATURE / timestep:.1f}"/>'
@@ -254,12 +262,14 @@ class BipedalWalker(MjxEnv):
         push = jax.random.uniform(k_push, (), minval=-INITIAL_RANDOM, maxval=INITIAL_RANDOM)
         qvel = jnp.zeros(self.mj_model.nv).at[0].set(push / FPS / self._total_mass)
         data = self._data_at(self._qpos0, qvel, terrain)
-        obs, _ = self._observe(data, terrain)
+        near = self._feet_near(leg_polygons(data.qpos)[1::2], terrain)[0]
+        obs, _ = self._observe(data, terrain, jnp.ones(2, bool))
         zero = jnp.zeros(())
         info = {"terrain": terrain, "shaping": self._shaping(data.qpos),
-                "heuristic": heur.initial_state()}
+                "heuristic": heur.initial_state(), "foot_near": near,
+                "foot_touching": jnp.concatenate([near, jnp.full_like(near, -1)], -1)}
         metrics = {"x_position": data.qpos[0], "forward_velocity": zero, "fell": zero,
-                   "finished": zero}
+                   "finished": zero, "unstable": zero}
         return State(pipeline_state=data, obs=obs, reward=zero, done=zero, metrics=metrics,
                      info=info)
 
@@ -276,22 +286,59 @@ class BipedalWalker(MjxEnv):
         data0 = self._with_slots(state.pipeline_state, terrain)
         target = SPEEDS * jnp.sign(action)
         data, _ = self.physics_step(fold_rotors(data0, target), target,
-                                    model=self.motor_model(action))
-        obs, hull_touch = self._observe(data, terrain)
+                                    model=self.step_model(action, data0.qpos))
+        # A solver blow-up (rare: a tumbling walker under violent bang-bang actions) must not
+        # reach the learner: the step keeps the last finite state and ends the episode as a fall.
+        unstable = ~(jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel)))
+        data = data.replace(qpos=jnp.where(unstable, data0.qpos, data.qpos),
+                            qvel=jnp.where(unstable, data0.qvel, data.qvel))
+        flags, near, touching = self._foot_flags(state, leg_polygons(data.qpos)[1::2])
+        obs, hull_touch = self._observe(data, terrain, flags)
         shaping = self._shaping(data.qpos)
         x = data.qpos[0]
         a = jnp.clip(jnp.abs(action), 0.0, 1.0)
         reward = shaping - state.info["shaping"] - 0.00035 * MOTORS_TORQUE * jnp.sum(a)
-        fell = hull_touch | (x < 0)
+        fell = hull_touch | (x < 0) | unstable
         reward = jnp.where(fell, -100.0, reward)
         finished = x > FINISH_X
         done = (fell | finished).astype(jnp.float32)
         _, hstate = heur.heuristic(state.info["heuristic"], state.obs)
-        info = dict(state.info, shaping=shaping, heuristic=hstate)
+        info = dict(state.info, shaping=shaping, heuristic=hstate, foot_near=near,
+                    foot_touching=touching)
         metrics = {"x_position": x, "forward_velocity": (x - data0.qpos[0]) * FPS,
-                   "fell": fell.astype(jnp.float32), "finished": finished.astype(jnp.float32)}
+                   "fell": fell.astype(jnp.float32), "finished": finished.astype(jnp.float32),
+                   "unstable": unstable.astype(jnp.float32)}
         return state.replace(pipeline_state=data, obs=obs, reward=reward, done=done,
                              metrics=metrics, info=info)
+
+    @staticmethod
+    def _feet_near(feet, terrain):
+        """Per lower leg (``feet``: their (2, 4, 2) polygons), the terrain feature ids within
+        FOOT_FLAG_DISTANCE (-1: none), and the ids within FOOT_IMPACT_DISTANCE, each (2, window)."""
+        ids, gap = jax.vmap(lambda p: bt.feature_gaps(terrain, p, FOOT_IMPACT_DISTANCE,
+                                                      span=FOOT_SPAN))(feet)
+        return jnp.where(gap <= FOOT_FLAG_DISTANCE, ids, -1), jnp.where(gap <= FOOT_IMPACT_DISTANCE, ids, -1)
+
+    def _foot_flags(self, state: State, feet):
+        """The lower legs' ground-contact flags as Gymnasium's contact listener sets them.
+
+        Gymnasium sets a leg's flag on Box2D's BeginContact of any (leg, terrain fixture) pair and
+        clears it on any EndContact, so a foot that lands across two terrain edges and then leaves
+        one stands with its flag off (8% of the heuristic's steps). Box2D evaluates contacts at the
+        start of each step (``Collide``: begins and ends against the previous step's positions),
+        then its continuous collision begins the contacts of a foot that lands during the step.
+        Replayed on Box2D's own heuristic trajectories this rule gives Box2D's flag in 96-97% of
+        steps (plain "is the foot near the ground" 89-90%).
+        ``feet``: the lower legs' polygons (2, 4, 2) after the step. Returns (flags (2,) bool, the
+        features near the feet now, the pairs touching now)."""
+        near_prev, touching = state.info["foot_near"], state.info["foot_touching"]
+        began = _has_new(near_prev, touching)
+        ended = _has_new(touching, near_prev)
+        flags = jnp.where(began, True, jnp.where(ended, False, state.obs[jnp.array([8, 13])] > 0.5))
+        near, impact_set = self._feet_near(feet, state.info["terrain"])
+        landed = _has_new(near, near_prev)
+        touching = jnp.concatenate([near_prev, jnp.where(landed[:, None], impact_set, -1)], -1)
+        return flags | landed, near, touching
 
     @staticmethod
     def state_foot_contact(state: State) -> jax.Array:
@@ -303,14 +350,28 @@ class BipedalWalker(MjxEnv):
         return heur.heuristic(state.info["heuristic"], state.obs)[0]
 
     # --- physics pieces ------------------------------------------------------------------------
-    def motor_model(self, action: jax.Array):
-        """The MJX model with each clutch's frictionloss at the torque cap ``80 |a|``.
+    def step_model(self, action: jax.Array, qpos: jax.Array):
+        """The MJX model for one control step from ``qpos``: motor torque caps and joint limits.
 
-        MJX keeps a frictionloss row of bound 0 as a rigid velocity constraint (C MuJoCo drops
-        it), so a zero cap becomes 1e-6 N m: a free joint, as Box2D's motor at a = 0."""
+        Motors: each clutch's frictionloss is the torque cap ``80 |a|``. MJX keeps a frictionloss
+        row of bound 0 as a rigid velocity constraint (C MuJoCo drops it), so a zero cap becomes
+        1e-6 N m: a free joint, as Box2D's motor at a = 0.
+
+        Limits: Box2D's revolute joint activates its limit only when the angle is at or past it
+        at the start of the step; then it stops the joint from going further and corrects it back
+        to ``b2_angularSlop`` (2 degrees) past the limit. A joint inside its range at the step
+        start moves freely for that step and can overshoot by up to speed x 20 ms (0.12 rad for
+        a knee). Each tendon's range is set the same way: where the limit is active, at the
+        current angle but at most the slop past the limit; where not, 1 rad further out."""
         cap = jnp.maximum(MOTORS_TORQUE * jnp.clip(jnp.abs(action), 0.0, 1.0), 1e-6)
-        return self.mjx_model.replace(
-            dof_frictionloss=self.mjx_model.dof_frictionloss.at[CLUTCH_IDX].set(cap))
+        angle = box2d_joint_angles(qpos)
+        lo, hi = jnp.asarray(LIMITS[:, 0]), jnp.asarray(LIMITS[:, 1])
+        lo = jnp.where(angle <= lo, jnp.maximum(angle, lo - ANGULAR_SLOP), lo - 1.0)
+        hi = jnp.where(angle >= hi, jnp.minimum(angle, hi + ANGULAR_SLOP), hi + 1.0)
+        ref = jnp.asarray(REFERENCE_ANGLES, jnp.float32)
+        m = self.mjx_model
+        return m.replace(dof_frictionloss=m.dof_frictionloss.at[CLUTCH_IDX].set(cap),
+                         tendon_range=jnp.stack([lo + ref, hi + ref], -1))
 
     def _data_at(self, qpos, qvel, terrain):
         # Everything the env reads is computed from qpos / qvel here; mjx.step derives the rest.
@@ -332,14 +393,14 @@ class BipedalWalker(MjxEnv):
         mquat = data.mocap_quat.at[self._plane_mocap].set(quat)
         return data.replace(mocap_pos=mpos, mocap_quat=mquat)
 
-    def _observe(self, data, terrain):
-        """(24-D observation, hull-touches-terrain flag) at ``data``'s qpos / qvel."""
+    def _observe(self, data, terrain, foot_flags):
+        """(24-D observation, hull-touches-terrain flag) at ``data``'s qpos / qvel, with the
+        lower legs' contact flags ``foot_flags`` (2,)."""
         q, v = data.qpos, data.qvel
-        polys = leg_polygons(q)
         c, s = jnp.cos(q[2]), jnp.sin(q[2])
         r = jnp.array([[c, -s], [s, c]]) @ self._hull_com
         v_com = v[:2] + v[2] * jnp.array([-r[1], r[0]])
-        contact = jnp.stack([bt.touches(terrain, polys[k], FOOT_FLAG_DISTANCE) for k in (1, 3)])
+        contact = foot_flags
         hull = _transform(HULL_POLY.astype(np.float32), q[:2], q[2])
         hull_touch = bt.touches(terrain, hull, CONTACT_DISTANCE)
         joints = box2d_joint_angles(q)
@@ -356,6 +417,12 @@ class BipedalWalker(MjxEnv):
     @staticmethod
     def _shaping(qpos):
         return 130.0 * qpos[0] / SCALE - 5.0 * jnp.abs(qpos[2])
+
+
+def _has_new(a: jax.Array, b: jax.Array) -> jax.Array:
+    """(rows,): whether row ``a[r]`` holds an id (>= 0) that row ``b[r]`` lacks."""
+    missing = (a >= 0) & ~jnp.any(a[..., :, None] == b[..., None, :], -1)
+    return jnp.any(missing, -1)
 
 
 def _transform(local: jax.Array, origin: jax.Array, angle: jax.Array) -> jax.Array:
