@@ -3,6 +3,8 @@
 # reward normalisation, advantage standardisation, cosine learning-rate decay.
 #   walkerjax train bipedal_walker --config examples/bipedal_walker.yaml --out runs/bw_normal
 # GPU scale as written (4096 envs); on a CPU use e.g. --set num_envs=32 rollout_length=128.
+# Measured on one H100 with num_envs=2048 and 40.6M steps (seed 0): 151k env steps/s, deterministic
+# return 35.2 +- 25.3 over 100 courses (a slow gait, no finish): see README "BipedalWalker on one H100".
 env: bipedal_walker
 algo: ppo
 total_steps: 50000000

@@ -11,7 +11,9 @@ the polygons as Box2D does; hips (-0.8, 1.1) and knees (-1.6, -0.1) rad; gravity
 never collides with itself. Leg-ground friction is Box2D's mix sqrt(0.2 * 2.5) = 0.707. The hull
 has no collision geometry: in Box2D any hull contact ends the episode in that step, so a hull
 within Box2D's 0.02 m contact distance of the terrain is detected geometrically instead.
-Leg contacts go through the slot pairs of :mod:`walkerjax.envs.bipedal_contacts`.
+Leg contacts go through the slot pairs of :mod:`walkerjax.envs.bipedal_contacts`. The foot-contact
+flags of the observation replay Gymnasium's Box2D contact events (:meth:`BipedalWalker._foot_flags`)
+and the joint limits engage as Box2D's do (:meth:`BipedalWalker.step_model`).
 
 Motors: Box2D drives each joint toward ``speed * sign(a)`` (4 rad/s hips, 6 rad/s knees) with a
 torque cap of ``80 |a|``, as a velocity constraint solved together with the contacts and limits.
@@ -81,6 +83,7 @@ INIT_X = bt.TERRAIN_STEP * bt.TERRAIN_STARTPAD / 2
 RESET_JOINTS = (0.4352, -0.8849, 0.3380, -0.8834)
 SPEEDS = np.array([SPEED_HIP, SPEED_KNEE, SPEED_HIP, SPEED_KNEE], np.float32)
 EPISODE_STEPS = {False: 1600, True: 2000}
+MAX_SPEED, MAX_TURN_RATE = 2.0 * FPS, 0.5 * math.pi * FPS   # Box2D's per-step motion caps
 ROTOR_ARMATURE = 1e4         # kg m^2: the rotor keeps its speed within a substep (dv ~ 1e-5 rad/s)
 JOINTS = ("hip0", "knee0", "hip1", "knee1")
 # Gymnasium creates leg i in {-1, +1} at angle 0.05 i and pybox2d then sets each hip's reference
@@ -287,9 +290,13 @@ class BipedalWalker(MjxEnv):
         target = SPEEDS * jnp.sign(action)
         data, _ = self.physics_step(fold_rotors(data0, target), target,
                                     model=self.step_model(action, data0.qpos))
-        # A solver blow-up (rare: a tumbling walker under violent bang-bang actions) must not
-        # reach the learner: the step keeps the last finite state and ends the episode as a fall.
-        unstable = ~(jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel)))
+        # A solver blow-up (rare: a tumbling walker under violent bang-bang actions, a leg
+        # wedged against an obstacle) must not reach the learner: a non-finite state, or a hull
+        # faster than Box2D ever lets a body move (b2_maxTranslation 2 m and b2_maxRotation pi/2
+        # per step), keeps the last state and ends the episode as a fall.
+        v = data.qvel
+        unstable = ~(jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(v))
+                     & (jnp.hypot(v[0], v[1]) <= MAX_SPEED) & (jnp.abs(v[2]) <= MAX_TURN_RATE))
         data = data.replace(qpos=jnp.where(unstable, data0.qpos, data.qpos),
                             qvel=jnp.where(unstable, data0.qvel, data.qvel))
         flags, near, touching = self._foot_flags(state, leg_polygons(data.qpos)[1::2])
