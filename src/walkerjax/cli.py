@@ -175,11 +175,7 @@ def cmd_expert(args) -> int:
                   **info, eval_seconds=round(elapsed, 2))
     print_table(f"{args.env} expert, {args.episodes} episodes (seed {args.seed})", [
         ("episodes", f"{result['episodes']}"),
-        ("mean distance [m]", f"{result['mean_distance']:.3f} +- {result['std_distance']:.3f}"),
-        ("mean speed [m/s]", f"{result['mean_speed']:.3f}"),
-        ("fall rate", f"{result['fall_rate']:.1%}"),
-        *([("finish rate", f"{result['finish_rate']:.1%}")] if "finish_rate" in result else []),
-        ("mean return", f"{result['mean_return']:.3f}"),
+        *_summary_rows(result),
         ("mean episode length [s]", f"{result['mean_length_s']:.2f}"),
         ("wall time (compile + rollout) [s]", f"{elapsed:.1f}"),
     ])
@@ -201,6 +197,17 @@ def _summary_entries(summary: dict) -> dict:
     from walkerjax import evaluation
     keys = evaluation.SUMMARY_KEYS + (("finish_rate",) if "finish_rate" in summary else ())
     return {k: summary[k] for k in keys}
+
+
+def _summary_rows(result: dict) -> list[tuple[str, str]]:
+    """The table rows of an evaluation's result.json entries: distance, speed, falls, the finish
+    rate where there is a finish line, return."""
+    rows = [("mean distance [m]", f"{result['mean_distance']:.3f} +- {result['std_distance']:.3f}"),
+            ("mean speed [m/s]", f"{result['mean_speed']:.3f}"),
+            ("fall rate", f"{result['fall_rate']:.1%}")]
+    if "finish_rate" in result:
+        rows.append(("finish rate", f"{result['finish_rate']:.1%}"))
+    return rows + [("mean return", f"{result['mean_return']:.3f}")]
 
 
 def _write_video(env, traj, dt: float, stem: Path, video: str, render: str = "auto", *,
@@ -314,12 +321,7 @@ def _evaluate_run(program, params, out: Path, episodes: int, video: str, seed: i
                                         env_overrides=dict(cfg.env_overrides), record_qpos=True,
                                         episode_seconds=cfg.episode_seconds)
     result = _summary_entries(summary)
-    print_table(f"evaluation, {episodes} episodes", [
-        ("mean distance [m]", f"{result['mean_distance']:.3f} +- {result['std_distance']:.3f}"),
-        ("mean speed [m/s]", f"{result['mean_speed']:.3f}"),
-        ("fall rate", f"{result['fall_rate']:.1%}"),
-        *([("finish rate", f"{result['finish_rate']:.1%}")] if "finish_rate" in result else []),
-        ("mean return", f"{result['mean_return']:.3f}")])
+    print_table(f"evaluation, {episodes} episodes", _summary_rows(result))
     env = evaluation.get_eval_env(cfg.env, cfg.episode_seconds, **dict(cfg.env_overrides))
     viz.gait_figure(traj, summary["dt"], 0, out / "eval_gait.png", model=env, title=f"{cfg.env}: policy")
     if video != "none":

@@ -152,11 +152,7 @@ def gait_figure(traj: dict, dt: float, env_index: int = 0, path: str | os.PathLi
     if qpos is not None:
         if bipedal:
             from walkerjax.envs import bipedal_walker as bw
-            # joint angle = rotor + clutch angle, in Box2D's convention (the observation's: minus
-            # the joint's reference angle) where the env defines one
-            ref = np.asarray(getattr(bw, "REFERENCE_ANGLES", np.zeros(4)), np.float64)
-            ang = qpos[:, bw.ROTOR_IDX] + qpos[:, bw.CLUTCH_IDX] - ref
-            vel = qvel[:, bw.ROTOR_IDX] + qvel[:, bw.CLUTCH_IDX]
+            ang, vel = bw.box2d_joint_angles(qpos), bw.joint_angles(qvel)   # the observation's
             joints = [(f"{name[:-1]} {name[-1]}", ang[:, k], vel[:, k], False)
                       for k, name in enumerate(bw.JOINTS)]
         elif mj is not None:

@@ -75,7 +75,7 @@ FOOT_FLAG_DISTANCE = CONTACT_DISTANCE + 0.005
 # deeper than where it comes to rest: every feature within the contact distance there.
 FOOT_IMPACT_DISTANCE = FOOT_FLAG_DISTANCE + 0.005
 # x-extent of a lower leg (its diagonal) plus the reach on both sides: the feature window
-FOOT_SPAN = math.hypot(34 / SCALE, 0.8 * 8 / SCALE) + 2 * FOOT_IMPACT_DISTANCE
+FOOT_SPAN = math.hypot(LEG_H, LOWER_W) + 2 * FOOT_IMPACT_DISTANCE
 FINISH_X = (bt.TERRAIN_LENGTH - bt.TERRAIN_GRASS) * bt.TERRAIN_STEP
 INIT_X = bt.TERRAIN_STEP * bt.TERRAIN_STARTPAD / 2
 # Box2D's joint angles [hip0, knee0, hip1, knee1] after Gymnasium's reset step (seed-independent
@@ -254,7 +254,7 @@ class BipedalWalker(MjxEnv):
         qpos = np.zeros(11)
         qpos[0], qpos[CLUTCH_IDX] = INIT_X, np.asarray(RESET_JOINTS) + REFERENCE_ANGLES
         feet = np.asarray(leg_polygons(jnp.asarray(qpos, jnp.float32)))[[1, 3]]
-        # 3 mm inside the contact distance, where the resting contact settles, so both feet touch
+        # 3 mm inside the contact distance, so both feet start in contact (they settle 0.5 mm in)
         qpos[1] = bt.TERRAIN_HEIGHT + CONTACT_DISTANCE - 0.003 - float(feet[..., 1].min())
         return qpos
 
@@ -454,8 +454,9 @@ def joint_angles(qpos: jax.Array) -> jax.Array:
 
 
 def box2d_joint_angles(qpos: jax.Array) -> jax.Array:
-    """The joint angles as Box2D reports them (geometric minus the reference angles)."""
-    return joint_angles(qpos) - jnp.asarray(REFERENCE_ANGLES, qpos.dtype)
+    """The joint angles as Box2D reports them (geometric minus the reference angles); numpy in,
+    numpy out."""
+    return joint_angles(qpos) - REFERENCE_ANGLES.astype(qpos.dtype)
 
 
 def leg_frames(qpos: jax.Array):
