@@ -91,10 +91,11 @@ def run(args, log=print) -> dict:
 
 
 def _plot(rows: list[dict], path: Path) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(7, 4))
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=(7, 4), layout="constrained")   # no pyplot: no global backend switch
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
     colours = {"normal": "tab:blue", "hardcore_scratch": "tab:red"}
     for r in rows:
         c = colours.get(r["phase"], "tab:green")
@@ -106,9 +107,7 @@ def _plot(rows: list[dict], path: Path) -> None:
     ax.axhline(300, color="k", ls=":", lw=1)
     ax.set(xlabel="env steps per job [M]", ylabel="training episode return",
            title="BipedalWalker PPO: normal, hardcore from scratch, hardcore by transfer")
-    fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
 def main():
