@@ -102,10 +102,13 @@ def test_train_resume_of_a_finished_run(train_dir):
         assert len(list(csv.DictReader(f))) == 16
 
 
-def test_sweep_writes_rows_table_and_plot(tmp_path):
+def test_sweep_writes_rows_table_and_plot(tmp_path, capsys):
     out = tmp_path / "sweep"
     assert main(["sweep", "passive_walker", "--set", *SET, "--grid", "seed=0,1",
                  "--out", str(out)]) == 0
+    progress = [ln for ln in capsys.readouterr().err.splitlines() if "steps/s" in ln]
+    assert len(progress) == 2                                   # one line per segment
+    assert all(len(ln.split("by job:")[1].split()) == 2 for ln in progress)   # both jobs' returns
     for name in ("sweep.csv", "sweep.json", "sweep.png"):
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name
     with open(out / "sweep.csv") as f:

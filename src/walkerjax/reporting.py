@@ -29,7 +29,8 @@ def run_info() -> dict:
 
 
 class ProgressPrinter:
-    """One line per segment: steps, return, distance, steps/s and ETA, on stderr."""
+    """One line per segment: steps, return, distance, steps/s and ETA, on stderr; with
+    ``info["job_returns"]`` (a sweep chunk's per-job returns) those too."""
 
     def __init__(self, total_steps: int, enabled: bool = True, stream=None):
         self.total = total_steps
@@ -47,7 +48,12 @@ class ProgressPrinter:
         bar = "#" * int(20 * frac) + "-" * (20 - int(20 * frac))
         print(f"[{bar}] {done:>11,d}/{self.total:,d} steps  return {info['episode_return']:9.3f}"
               f"  distance {info['episode_distance']:7.2f} m  {info['steps_per_second']:>10,.0f} steps/s"
-              f"  ETA {eta:6.0f} s", file=self.stream, flush=True)
+              f"  ETA {eta:6.0f} s" + _job_returns(info.get("job_returns")),
+              file=self.stream, flush=True)
+
+
+def _job_returns(returns) -> str:
+    return "" if returns is None else "  by job: " + " ".join(f"{r:.1f}" for r in returns)
 
 
 def write_metrics_csv(path: Path, metrics: dict) -> None:

@@ -20,6 +20,7 @@ import dataclasses
 import itertools
 import json
 import time
+import warnings
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -220,7 +221,8 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
                     printer.update({"env_steps": int(m["env_steps"][0, -1]),
                                     "episode_return": float(np.nanmean(m["episode_return"][:, -1])),
                                     "episode_distance": float(np.nanmean(m["episode_distance"][:, -1])),
-                                    "steps_per_second": steps / dt})
+                                    "steps_per_second": steps / dt,
+                                    **_job_returns(m["episode_return"])})
             full = {k: np.concatenate([h[k] for h in history], axis=1) for k in history[0]}
             final = _to_host(program.params(state)) if keep_params else None
             for j, job in enumerate(chunk):
@@ -240,6 +242,15 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
     if out_dir and lead:
         save(result, Path(out_dir), grid)
     return result
+
+
+def _job_returns(returns: np.ndarray, max_jobs: int = 16) -> dict:
+    """The segment's mean training return per job, for the progress line of a small chunk."""
+    if returns.shape[0] > max_jobs:
+        return {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)     # a job with no finished episode: NaN
+        return {"job_returns": np.nanmean(returns, axis=1).tolist()}
 
 
 def save(result: SweepResult, out: Path, grid: Mapping[str, Sequence[Any]]) -> None:
