@@ -9,8 +9,10 @@ The recipe is ``examples/bipedal_walker.yaml`` / ``bipedal_walker_hardcore.yaml`
 one ``walkerjax.sweep`` call (seeds, and for the transfer the learning rate x clip epsilon grid);
 each job's final policy is evaluated like the field reports it: ``--eval-episodes`` deterministic
 episodes on fresh terrain, mean +- std of the Gymnasium return and the fraction reaching the
-finish. Writes ``transfer.json`` (every job's evaluation and curves' summary), ``curves.npz``,
-``curves.png`` and a run directory per normal seed (``normal_seed<S>/``, usable as ``init_from``).
+finish. Writes ``transfer_<phases>.json`` (every job's evaluation), ``curves_<phases>.npz`` and
+``.png`` and a run directory per normal seed (``normal_seed<S>/``, usable as ``init_from``).
+``--phases`` runs a subset (``transfer`` reads the ``normal_seed<S>/`` an earlier call wrote);
+``--set key=value`` changes a field in every phase's recipe.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 import walkerjax as wj
-from walkerjax.config import load_config
+from walkerjax.config import apply_overrides, load_config
 from walkerjax.evaluation import evaluate
 from walkerjax.train import save_run
 from walkerjax.training import Program
@@ -56,37 +58,50 @@ def phase(name: str, config, grid: dict, eval_episodes: int, log) -> list[dict]:
     return rows
 
 
+PHASES = ("normal", "scratch", "transfer")
+
+
 def run(args, log=print) -> dict:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     shape = dict(num_envs=args.num_envs, rollout_length=args.rollout_length, segments=args.segments,
                  checkpoint=False)
-    normal = load_config(EXAMPLES / "bipedal_walker.yaml").replace(
-        total_steps=args.normal_steps, **shape)
+
+    def recipe(name: str, steps: int):
+        return apply_overrides(load_config(EXAMPLES / name).replace(total_steps=steps, **shape),
+                               args.overrides)
+
+    normal = recipe("bipedal_walker.yaml", args.normal_steps)
     # From scratch, hardcore gets the normal recipe; the transfer its own (smaller lr, larger clip).
     scratch = normal.replace(env="bipedal_walker_hardcore", total_steps=args.hardcore_steps)
-    transfer = load_config(EXAMPLES / "bipedal_walker_hardcore.yaml").replace(
-        total_steps=args.hardcore_steps, **shape)
-    rows = phase("normal", normal, {"seed": args.seeds}, args.eval_episodes, log)
-    sources = []
-    for r in rows:
-        src = out / f"normal_seed{r['seed']}"
-        save_run(r["config"], r["params"], src)
-        sources.append(src)
-    rows += phase("hardcore_scratch", scratch, {"seed": args.seeds}, args.eval_episodes, log)
-    for seed, src in zip(args.seeds, sources):
-        warm = transfer.replace(init_from=str(src), seed=seed)
-        rows += phase(f"hardcore_transfer_from_seed{seed}", warm,
-                      {"learning_rate": args.transfer_lrs, "clip_eps": args.transfer_clips},
-                      args.eval_episodes, log)
+    transfer = recipe("bipedal_walker_hardcore.yaml", args.hardcore_steps)
+    sources = {s: out / f"normal_seed{s}" for s in args.seeds}
+    rows = []
+    if "normal" in args.phases:
+        rows += phase("normal", normal, {"seed": args.seeds}, args.eval_episodes, log)
+        for r in rows:
+            save_run(r["config"], r["params"], sources[r["seed"]])
+    if "scratch" in args.phases:
+        rows += phase("hardcore_scratch", scratch, {"seed": args.seeds}, args.eval_episodes, log)
+    if "transfer" in args.phases:
+        missing = [str(src) for src in sources.values() if not (src / "params").exists()]
+        if missing:
+            raise SystemExit(f"the transfer phase needs the normal runs {', '.join(missing)}: "
+                             "run --phases normal with the same --out first")
+        for seed, src in sources.items():
+            warm = transfer.replace(init_from=str(src), seed=seed)
+            rows += phase(f"hardcore_transfer_from_seed{seed}", warm,
+                          {"learning_rate": args.transfer_lrs, "clip_eps": args.transfer_clips},
+                          args.eval_episodes, log)
+    tag = "_".join(p for p in PHASES if p in args.phases)
     report = [{k: v for k, v in r.items() if k not in ("config", "params", "env_steps",
                                                         "episode_return")} for r in rows]
-    (out / "transfer.json").write_text(json.dumps(report, indent=2, default=float))
-    np.savez(out / "curves.npz", **{f"{r['phase']}_{i}_{k}": np.asarray(r[k])
-                                   for i, r in enumerate(rows) for k in ("env_steps",
-                                                                         "episode_return")})
-    _plot(rows, out / "curves.png")
-    log(f"wrote {out / 'transfer.json'}, curves.npz, curves.png")
+    (out / f"transfer_{tag}.json").write_text(json.dumps(report, indent=2, default=float))
+    np.savez(out / f"curves_{tag}.npz", **{f"{r['phase']}_{i}_{k}": np.asarray(r[k])
+                                          for i, r in enumerate(rows) for k in ("env_steps",
+                                                                                "episode_return")})
+    _plot(rows, out / f"curves_{tag}.png")
+    log(f"wrote {out}/transfer_{tag}.json, curves_{tag}.npz, curves_{tag}.png")
     return {"rows": report}
 
 
@@ -122,6 +137,11 @@ def main():
     p.add_argument("--transfer-lrs", type=float, nargs="+", default=[1e-4, 3e-5])
     p.add_argument("--transfer-clips", type=float, nargs="+", default=[0.3, 0.4])
     p.add_argument("--eval-episodes", type=int, default=100)
+    p.add_argument("--phases", nargs="+", choices=PHASES, default=list(PHASES),
+                   help="which phases to run (transfer reads --out/normal_seed<S>/ of an earlier "
+                        "normal phase)")
+    p.add_argument("--set", dest="overrides", nargs="+", default=[], metavar="KEY=VALUE",
+                   help="TrainConfig fields for every phase, on top of the YAML recipes")
     run(p.parse_args())
 
 

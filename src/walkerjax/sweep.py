@@ -219,10 +219,7 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
                     print(f"group {g + 1}/{len(groups)} jobs {start + 1}-{start + len(chunk)} of "
                           f"{len(idx)}:", end=" ", flush=True)
                     printer.update({"env_steps": int(m["env_steps"][0, -1]),
-                                    "episode_return": float(np.nanmean(m["episode_return"][:, -1])),
-                                    "episode_distance": float(np.nanmean(m["episode_distance"][:, -1])),
-                                    "steps_per_second": steps / dt,
-                                    **_job_returns(m["episode_return"])})
+                                    "steps_per_second": steps / dt, **_progress(m)})
             full = {k: np.concatenate([h[k] for h in history], axis=1) for k in history[0]}
             final = _to_host(program.params(state)) if keep_params else None
             for j, job in enumerate(chunk):
@@ -244,13 +241,17 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
     return result
 
 
-def _job_returns(returns: np.ndarray, max_jobs: int = 16) -> dict:
-    """The segment's mean training return per job, for the progress line of a small chunk."""
-    if returns.shape[0] > max_jobs:
-        return {}
+def _progress(m: dict, max_jobs: int = 16) -> dict:
+    """A segment's progress-line figures: the jobs' mean return and distance at its last
+    iteration and, for a chunk of at most ``max_jobs`` jobs, each job's mean return over it.
+    NaN (no finished episode yet) stays NaN, without numpy's empty-slice warning."""
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)     # a job with no finished episode: NaN
-        return {"job_returns": np.nanmean(returns, axis=1).tolist()}
+        warnings.simplefilter("ignore", RuntimeWarning)
+        info = {"episode_return": float(np.nanmean(m["episode_return"][:, -1])),
+                "episode_distance": float(np.nanmean(m["episode_distance"][:, -1]))}
+        if m["episode_return"].shape[0] <= max_jobs:
+            info["job_returns"] = np.nanmean(m["episode_return"], axis=1).tolist()
+    return info
 
 
 def save(result: SweepResult, out: Path, grid: Mapping[str, Sequence[Any]]) -> None:
