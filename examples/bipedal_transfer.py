@@ -12,7 +12,8 @@ episodes on fresh terrain, mean +- std of the Gymnasium return and the fraction 
 finish. Writes ``transfer_<phases>.json`` (every job's evaluation), ``curves_<phases>.npz`` and
 ``.png`` and a run directory per normal seed (``normal_seed<S>/``, usable as ``init_from``).
 ``--phases`` runs a subset (``transfer`` reads the ``normal_seed<S>/`` an earlier call wrote);
-``--set key=value`` changes a field in every phase's recipe.
+``--set key=value`` changes a field in every phase's recipe, ``--normal-grid key=v1,v2`` adds
+axes to the normal phase, ``--transfer-from`` names the normal runs to warm-start from.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 import walkerjax as wj
-from walkerjax.config import apply_overrides, load_config
+from walkerjax.config import apply_overrides, load_config, parse_value
 from walkerjax.evaluation import evaluate
 from walkerjax.train import save_run
 from walkerjax.training import Program
@@ -75,22 +76,24 @@ def run(args, log=print) -> dict:
     # From scratch, hardcore gets the normal recipe; the transfer its own (smaller lr, larger clip).
     scratch = normal.replace(env="bipedal_walker_hardcore", total_steps=args.hardcore_steps)
     transfer = recipe("bipedal_walker_hardcore.yaml", args.hardcore_steps)
-    sources = {s: out / f"normal_seed{s}" for s in args.seeds}
     rows = []
     if "normal" in args.phases:
-        rows += phase("normal", normal, {"seed": args.seeds}, args.eval_episodes, log)
+        grid = {**args.normal_grid, "seed": args.seeds}
+        rows += phase("normal", normal, grid, args.eval_episodes, log)
         for r in rows:
-            save_run(r["config"], r["params"], sources[r["seed"]])
+            save_run(r["config"], r["params"], out / ("normal_" + "_".join(f"{k}{r[k]}" for k in grid)))
     if "scratch" in args.phases:
         rows += phase("hardcore_scratch", scratch, {"seed": args.seeds}, args.eval_episodes, log)
     if "transfer" in args.phases:
-        missing = [str(src) for src in sources.values() if not (src / "params").exists()]
+        sources = [Path(p) for p in args.transfer_from] or [out / f"normal_seed{s}" for s in args.seeds]
+        missing = [str(src) for src in sources if not (src / "params").exists()]
         if missing:
             raise SystemExit(f"the transfer phase needs the normal runs {', '.join(missing)}: "
-                             "run --phases normal with the same --out first")
-        for seed, src in sources.items():
+                             "run --phases normal with the same --out first, or pass --transfer-from")
+        for src in sources:
+            seed = json.loads((src / "config.json").read_text())["seed"]
             warm = transfer.replace(init_from=str(src), seed=seed)
-            rows += phase(f"hardcore_transfer_from_seed{seed}", warm,
+            rows += phase(f"hardcore_transfer_from_{src.name}", warm,
                           {"learning_rate": args.transfer_lrs, "clip_eps": args.transfer_clips},
                           args.eval_episodes, log)
     tag = "_".join(p for p in PHASES if p in args.phases)
@@ -125,6 +128,13 @@ def _plot(rows: list[dict], path: Path) -> None:
     fig.savefig(path, dpi=120)
 
 
+def _axis(text: str) -> tuple[str, list]:
+    key, sep, values = text.partition("=")
+    if not sep or not values:
+        raise argparse.ArgumentTypeError(f"expected key=v1,v2,..., got {text!r}")
+    return key.strip(), [parse_value(v.strip()) for v in values.split(",")]
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default="runs/bipedal_transfer")
@@ -140,9 +150,16 @@ def main():
     p.add_argument("--phases", nargs="+", choices=PHASES, default=list(PHASES),
                    help="which phases to run (transfer reads --out/normal_seed<S>/ of an earlier "
                         "normal phase)")
+    p.add_argument("--normal-grid", nargs="+", default=[], metavar="KEY=V1,V2", type=_axis,
+                   help="more grid axes for the normal phase (its run dirs are then named "
+                        "normal_<key><value>..._seed<S>)")
+    p.add_argument("--transfer-from", nargs="+", default=[], metavar="RUN_DIR",
+                   help="normal runs to warm-start from (default: --out/normal_seed<S>/)")
     p.add_argument("--set", dest="overrides", nargs="+", default=[], metavar="KEY=VALUE",
                    help="TrainConfig fields for every phase, on top of the YAML recipes")
-    run(p.parse_args())
+    args = p.parse_args()
+    args.normal_grid = dict(args.normal_grid)
+    run(args)
 
 
 if __name__ == "__main__":

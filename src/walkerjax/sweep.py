@@ -19,6 +19,7 @@ import csv
 import dataclasses
 import itertools
 import json
+import sys
 import time
 import warnings
 from pathlib import Path
@@ -217,7 +218,7 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
                 history.append(m)
                 if progress:
                     print(f"group {g + 1}/{len(groups)} jobs {start + 1}-{start + len(chunk)} of "
-                          f"{len(idx)}:", end=" ", flush=True)
+                          f"{len(idx)}:", end=" ", file=sys.stderr, flush=True)
                     printer.update({"env_steps": int(m["env_steps"][0, -1]),
                                     "steps_per_second": steps / dt, **_progress(m)})
             full = {k: np.concatenate([h[k] for h in history], axis=1) for k in history[0]}
