@@ -10,8 +10,11 @@ from __future__ import annotations
 import csv
 import json
 import math
+import shutil
 from pathlib import Path
 
+import jax
+import numpy as np
 import pytest
 
 from walkerjax.cli import main
@@ -79,27 +82,85 @@ def test_train_writes_the_run_and_its_evaluation(train_dir):
     assert ev["fall_rate"] in (0.0, 1.0)
 
 
-def test_eval_reloads_the_run_and_reproduces_its_evaluation(train_dir):
-    before = json.loads((train_dir / "eval.json").read_text())
-    (train_dir / "eval.json").unlink()
-    (train_dir / "eval_gait.png").unlink()
-    assert main(["eval", str(train_dir), "--episodes", "1", "--video", "none"]) == 0
-    after = json.loads((train_dir / "eval.json").read_text())
-    assert (train_dir / "eval_gait.png").is_file()
+def test_eval_reloads_the_run_into_its_own_subdirectory(train_dir):
+    before = (train_dir / "eval.json").read_bytes()
+    assert main(["eval", str(train_dir), "--episodes", "1", "--video", "none",
+                 "--name", "check"]) == 0
+    assert (train_dir / "eval.json").read_bytes() == before     # the training's eval is kept
+    out = train_dir / "eval" / "check"
+    after = json.loads((out / "eval.json").read_text())
+    assert (out / "eval_gait.png").is_file() and after["seed"] == 1
+    before = json.loads(before)
     for k in EVAL_KEYS:                     # same params, same seed (1): the same episode
         assert math.isclose(after[k], before[k], rel_tol=1e-6, abs_tol=1e-9), k
 
 
-def test_train_resume_of_a_finished_run(train_dir):
+def test_train_resume_of_a_finished_run(train_dir, capsys):
     before = json.loads((train_dir / "result.json").read_text())
-    argv = ["train", "passive_walker", "--set", *SET, "--out", str(train_dir), "--resume",
-            "--eval-episodes", "0"]
-    assert main(argv) == 0                  # nothing left to run: reports the restored run
+    argv = ["train", "passive_walker", "--out", str(train_dir), "--resume", "--eval-episodes", "0"]
+    capsys.readouterr()
+    assert main(argv) == 0                  # its config.json, no --set: nothing left to run
+    out = capsys.readouterr().out
+    assert "resumed from segment 2 of 2 (1,024 env steps done); nothing left to train" in out
+    assert "compiling the training segment (8 iterations): done in" in out
     after = json.loads((train_dir / "result.json").read_text())
     assert after["env_steps"] == before["env_steps"] == 1024
     assert after["final_return"] == before["final_return"]
     with open(train_dir / "metrics.csv") as f:
         assert len(list(csv.DictReader(f))) == 16
+
+
+def _garble(directory: Path) -> Path:
+    """Overwrites the start of the largest data file under ``directory`` with fixed bytes."""
+    f = max((p for p in directory.rglob("*") if p.is_file() and p.parent.name == "d"),
+            key=lambda p: p.stat().st_size)
+    data = bytearray(f.read_bytes())
+    n = min(4096, len(data))
+    data[:n] = bytes(range(256)) * (n // 256) + bytes(n % 256)
+    f.write_bytes(bytes(data))
+    return f
+
+
+def test_garbled_params_and_checkpoints_are_refused(train_dir, tmp_path, capsys):
+    copy = tmp_path / "copy"
+    shutil.copytree(train_dir, copy)
+    evals = sorted(p.name for p in (copy / "eval").glob("*"))
+    bad = _garble(copy / "params")
+    err = _usage_error(capsys, ["eval", str(copy), "--episodes", "1", "--video", "none"])
+    assert str(bad.resolve()) in err and "SHA-256" in err, err
+    bad = _garble(copy / "checkpoints" / "segment_00002")
+    err = _usage_error(capsys, ["train", "passive_walker", "--out", str(copy), "--resume"])
+    assert str(bad.resolve()) in err and "corrupt" in err, err
+    assert sorted(p.name for p in (copy / "eval").glob("*")) == evals     # nothing written
+
+
+def test_nonfinite_params_are_refused_on_load(train_dir, tmp_path):
+    from walkerjax import checkpoint as ckpt
+    from walkerjax.train import load_run
+    _, params = load_run(train_dir)
+    params["policy"] = jax.tree.map(lambda x: x * np.nan, params["policy"])
+    ckpt.save_params(tmp_path, params)               # a consistent manifest: only NaN is wrong
+    shutil.copy(train_dir / "config.json", tmp_path / "config.json")
+    with pytest.raises(ckpt.CheckpointError, match=r"params: \['policy'\].*non-finite"):
+        load_run(tmp_path)
+
+
+def test_train_force_replaces_a_run_and_its_evaluations(train_dir, tmp_path, capsys):
+    copy = tmp_path / "copy"
+    shutil.copytree(train_dir, copy)
+    (copy / "eval" / "old").mkdir(parents=True)
+    (copy / "notes.txt").write_text("kept")
+    err = _usage_error(capsys, _train_argv(copy))
+    assert "already holds a run" in err and "--force" in err
+    assert main(_train_argv(copy, "--force", "--eval-episodes", "0")) == 0
+    assert "--force: deleted the previous run" in capsys.readouterr().out
+    for name in ("eval.json", "eval_gait.png", "eval"):          # no evaluation of the old run
+        assert not (copy / name).exists(), name
+    assert (copy / "notes.txt").read_text() == "kept"             # not a run file: left alone
+    assert json.loads((copy / "result.json").read_text()) == \
+        {**json.loads((train_dir / "result.json").read_text()),
+         **{k: json.loads((copy / "result.json").read_text())[k]
+            for k in ("compile_seconds", "steps_per_second", "wall_seconds")}}
 
 
 def test_sweep_writes_rows_table_and_plot(tmp_path, capsys):

@@ -1,13 +1,31 @@
-"""Orbax checkpoints of the full train state (resume) and of the final parameters (eval)."""
+"""Orbax checkpoints of the full train state (resume) and of the final parameters (eval).
+
+Each saved directory (``checkpoints/segment_NNNNN/``, ``params/``) gets a manifest,
+``walkerjax_sha256.json``: the SHA-256 of every file orbax wrote. Loading re-hashes the files
+first, before anything is deserialised, and raises :class:`CheckpointError` (one line naming the
+file) when one differs or is missing; restored params must also be finite. Directories written
+before manifests existed load without the hash check.
+"""
 
 from __future__ import annotations
 
+import hashlib
+import json
 from pathlib import Path
 from typing import Any
 
 import jax
 import numpy as np
 import orbax.checkpoint as ocp
+
+from walkerjax.config import ConfigError
+
+MANIFEST = "walkerjax_sha256.json"
+
+
+class CheckpointError(ConfigError):
+    """A checkpoint or params directory that is missing, garbled (a file's SHA-256 differs from
+    its manifest) or holds non-finite values."""
 
 
 def _empty(x) -> bool:
@@ -27,6 +45,60 @@ def _fill_empty(restored: Any, like: Any) -> Any:
     return jax.tree.unflatten(treedef, leaves)
 
 
+# --- manifests -------------------------------------------------------------------------------
+def _file_hashes(path: Path) -> dict[str, str]:
+    out = {}
+    for f in sorted(p for p in path.rglob("*") if p.is_file() and p.name != MANIFEST):
+        h = hashlib.sha256()
+        with open(f, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
+        out[f.relative_to(path).as_posix()] = h.hexdigest()
+    return out
+
+
+def write_manifest(path: Path) -> None:
+    """Records the SHA-256 of every file under ``path`` (a finished orbax save)."""
+    path = Path(path)
+    (path / MANIFEST).write_text(json.dumps(_file_hashes(path), indent=1, sort_keys=True) + "\n")
+
+
+def verify(path: Path) -> None:
+    """Raises :class:`CheckpointError` naming the first file under ``path`` whose SHA-256 differs
+    from the manifest's, or that is missing or unlisted. No manifest (an older run): no check."""
+    path = Path(path)
+    if not path.is_dir():
+        raise CheckpointError(f"{path}: no such checkpoint directory")
+    manifest = path / MANIFEST
+    if not manifest.exists():
+        return
+    try:
+        want = json.loads(manifest.read_text())
+    except (OSError, ValueError, UnicodeDecodeError) as e:
+        raise CheckpointError(f"{manifest}: unreadable manifest ({e}); the checkpoint is "
+                              "corrupt") from None
+    have = _file_hashes(path)
+    for name in sorted(set(want) | set(have)):
+        if want.get(name) != have.get(name):
+            why = ("is missing" if name not in have else "is not in the manifest"
+                   if name not in want else "does not match its SHA-256 in " + MANIFEST)
+            raise CheckpointError(f"{path / name}: {why}; the checkpoint is corrupt or was "
+                                  "changed after it was written")
+
+
+def check_finite(tree: Any, where: str) -> None:
+    """Raises :class:`CheckpointError` naming the first float leaf of ``tree`` holding NaN or
+    infinity (``where``: the file or directory it came from)."""
+    for keypath, leaf in jax.tree_util.tree_flatten_with_path(tree)[0]:
+        a = np.asarray(leaf)
+        if np.issubdtype(a.dtype, np.floating) and not np.all(np.isfinite(a)):
+            bad = int(np.size(a) - np.isfinite(a).sum())
+            raise CheckpointError(f"{where}: {jax.tree_util.keystr(keypath)} holds {bad} "
+                                  f"non-finite value(s) of {a.size}; the file is corrupt or the "
+                                  "run diverged")
+
+
+# --- train state -----------------------------------------------------------------------------
 def _dir(out: Path) -> Path:
     return (Path(out) / "checkpoints").resolve()
 
@@ -38,6 +110,7 @@ def save(out: Path, segment: int, state: Any) -> None:
     path = d / f"segment_{segment:05d}"
     with ocp.StandardCheckpointer() as c:
         c.save(path, _drop_empty(state), force=True)
+    write_manifest(path)
     for old in d.glob("segment_*"):
         if old != path and old.is_dir():
             import shutil
@@ -45,30 +118,55 @@ def save(out: Path, segment: int, state: Any) -> None:
 
 
 def latest(out: Path) -> Path | None:
-    paths = sorted(_dir(out).glob("segment_*")) if _dir(out).exists() else []
+    paths = sorted(p for p in _dir(out).glob("segment_*") if p.is_dir()) if _dir(out).exists() else []
     return paths[-1] if paths else None
 
 
 def restore(out: Path, like: Any) -> tuple[Any, int]:
-    """Restores the latest train state into the structure of ``like``; returns (state, segment)."""
+    """Restores the latest train state into the structure of ``like``; returns (state, segment).
+    Raises :class:`CheckpointError` when there is none, or it is garbled or does not fit."""
     path = latest(out)
-    with ocp.StandardCheckpointer() as c:
-        state = _fill_empty(c.restore(path, _drop_empty(like)), like)
+    if path is None:
+        raise CheckpointError(f"{_dir(out)}: no checkpoint (segment_*) to resume from")
+    verify(path)
+    try:
+        with ocp.StandardCheckpointer() as c:
+            state = _fill_empty(c.restore(path, _drop_empty(like)), like)
+    except (ValueError, TypeError, KeyError, OSError) as e:
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise CheckpointError(f"{path}: does not restore into this run's train state ({first}); "
+                              "was it written by another config or version?") from None
     return state, int(path.name.split("_")[1])
 
 
+# --- final params ----------------------------------------------------------------------------
 def save_params(out: Path, params: Any) -> Path:
     path = (Path(out) / "params").resolve()
     with ocp.StandardCheckpointer() as c:
         c.save(path, _drop_empty(params), force=True)
+    write_manifest(path)
     return path
 
 
 def load_params(out: Path, like: dict) -> dict:
     """The saved params in the structure of ``like``, a dict: only the entries the run saved (an
-    older run may lack newer ones)."""
+    older run may lack newer ones). Raises :class:`CheckpointError` (one line naming the file)
+    when the files are garbled, do not fit ``like``, or hold non-finite values."""
     path = (Path(out) / "params").resolve()
+    verify(path)
+    error = None
     with ocp.StandardCheckpointer() as c:
-        like = {k: v for k, v in like.items() if k in c.metadata(path).item_metadata}
-        restored = c.restore(path, _drop_empty(like))
-    return _fill_empty(restored, like)
+        try:
+            saved = c.metadata(path).item_metadata
+            if saved is None:
+                raise ValueError("its orbax metadata is unreadable")
+            like = {k: v for k, v in like.items() if k in saved}
+            restored = c.restore(path, _drop_empty(like))
+        except (ValueError, TypeError, KeyError, OSError) as e:
+            error = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+    if error is not None:
+        raise CheckpointError(f"{path}: cannot be read as this run's params ({error}); the "
+                              "files are corrupt or from another config or version")
+    params = _fill_empty(restored, like)
+    check_finite(params, str(path))
+    return params

@@ -16,13 +16,14 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from walkerjax.config import parse_value
+from walkerjax.config import ConfigError, parse_value
 
 PROG = "walkerjax"
 
 
 class UsageError(Exception):
-    """A user error: printed as one line, exit code 2."""
+    """A user error: printed as one line, exit code 2 (as is any
+    :class:`walkerjax.config.ConfigError`: bad config fields, env options, files, checkpoints)."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -57,6 +58,27 @@ def check_env_name(name: str) -> None:
     from walkerjax.envs import available
     if name not in available():
         raise UsageError(f"unknown env {name!r}; available envs: {', '.join(available())}")
+
+
+def check_out_dir(path: str | Path, flag: str = "--out") -> Path:
+    """Fails (one line) unless ``path`` is a directory, or can be made one, that this process can
+    write: no file in its place or above it. Creates nothing."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise UsageError(f"{flag} {path} is a file, not a directory; choose a directory path")
+    p = path
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    if p.exists() and not p.is_dir():
+        raise UsageError(f"{flag} {path}: {p} is a file, so no directory can be made there")
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise UsageError(f"{flag} {path}: {p} is not writable")
+    return path
+
+
+def _check_positive(flag: str, value, minimum=1) -> None:
+    if value is not None and value < minimum:
+        raise UsageError(f"{flag} must be >= {minimum}, got {value}")
 
 
 def setup_compilation_cache() -> None:
@@ -141,6 +163,9 @@ def cmd_expert(args) -> int:
         raise UsageError(f"--episodes must be >= 1, got {args.episodes}")
     if not args.fps > 0:
         raise UsageError(f"--fps must be > 0, got {args.fps}")
+    if args.seconds is not None and not args.seconds > 0:
+        raise UsageError(f"--seconds must be > 0, got {args.seconds}")
+    check_out_dir(args.out)
     overrides = parse_overrides(_flatten(args.overrides))
     setup_compilation_cache()
 
@@ -257,19 +282,91 @@ def _add_config_args(p) -> None:
     p.add_argument("--out", help="output directory (default: runs/<env>-<algo>)")
 
 
-def _load_train_config(args):
+def _load_train_config(args, resume: bool = False):
+    """The validated config (``validate`` and the env options' ``check_env``) and grid of a
+    train/sweep command line. With ``resume`` the run's own ``config.json`` is the base, and any
+    ``--config``/``--set`` value must agree with it."""
     from walkerjax.config import TrainConfig, apply_overrides, from_dict, load_config
     check_env_name(args.env)
-    try:
-        cfg, grid = TrainConfig(), {}
+
+    def build(base):
+        cfg, grid = base, {}
         if args.config:
-            cfg, grid = load_config(args.config, with_grid=True)
+            cfg, grid = load_config(args.config, base=cfg, with_grid=True)
         cfg = from_dict({"env": args.env}, cfg)
-        cfg = apply_overrides(cfg, _flatten(args.overrides))
+        return apply_overrides(cfg, _flatten(args.overrides)), grid
+
+    try:
+        cfg, grid = build(TrainConfig())
         out = args.out or f"runs/{cfg.env}-{cfg.algo}"
-        return cfg.replace(out_dir=out).validate(), grid
+        if resume:
+            saved = _resume_base(Path(out))
+            cfg, grid = build(saved)
+            diffs = [f"{f}={getattr(cfg, f)!r} (the run has {getattr(saved, f)!r})"
+                     for f in saved.to_dict() if f != "out_dir"
+                     and getattr(cfg, f) != getattr(saved, f)]
+            if diffs:
+                raise UsageError(f"--resume: this command's values differ from {out}/config.json: "
+                                 f"{', '.join(diffs)}; a resumed run keeps its config: drop those "
+                                 "values, or start a new run with another --out")
+        cfg = cfg.replace(out_dir=out).validate().check_env()
+        if cfg.init_from is not None:
+            _check_warm_start_source(cfg.init_from)
+        return cfg, grid
+    except (UsageError, ConfigError):
+        raise
     except (ValueError, TypeError, OSError) as e:
         raise UsageError(str(e).splitlines()[0]) from None
+
+
+def _check_warm_start_source(run_dir: str) -> None:
+    """``init_from`` names a finished run with a readable config (its networks and sizes are
+    compared when training starts, before anything compiles)."""
+    from walkerjax.train import WarmStartError, read_run_config
+    p = Path(run_dir)
+    if not (p / "config.json").is_file() or not (p / "params").is_dir():
+        raise WarmStartError(f"TrainConfig.init_from={run_dir!r} is invalid: {p} holds no "
+                             "finished run (config.json and params/)")
+    try:
+        read_run_config(p)
+    except ConfigError as e:
+        raise WarmStartError(f"TrainConfig.init_from={run_dir!r} is invalid: {e}") from None
+
+
+def _resume_base(out: Path):
+    """The config a ``--resume`` of ``out`` continues; fails unless ``out`` holds a run with a
+    checkpoint whose files match their checksums."""
+    from walkerjax import checkpoint as ckpt
+    from walkerjax.train import read_run_config
+    if not (out / "config.json").is_file():
+        what = "does not exist" if not out.exists() else "holds no run (no config.json)"
+        raise UsageError(f"--resume: {out} {what}; there is nothing to resume (run without "
+                         "--resume to start a run there)")
+    last = ckpt.latest(out)
+    if last is None:
+        raise UsageError(f"--resume: {out} holds no checkpoint (checkpoints/segment_*) to resume "
+                         "from; pass --force instead of --resume to train it again from scratch")
+    ckpt.verify(last)
+    return read_run_config(out)
+
+
+def _check_train_out(args, out: Path) -> None:
+    """The run directory may be written: not a file, no sweep, and no earlier run unless
+    ``--resume`` (continue it) or ``--force`` (replace it)."""
+    from walkerjax.train import run_files
+    check_out_dir(out)
+    sweep_files = [n for n in SWEEP_FILES if (out / n).exists()]
+    if sweep_files:
+        raise UsageError(f"--out {out} holds a sweep ({', '.join(sweep_files)}); choose another "
+                         "--out for the run")
+    found = run_files(out)
+    if found and not (args.resume or args.force):
+        raise UsageError(f"--out {out} already holds a run ({', '.join(found[:5])}"
+                         f"{', ...' if len(found) > 5 else ''}); pass --resume to continue it, "
+                         "--force to replace it, or choose another --out")
+
+
+SWEEP_FILES = ("sweep.csv", "sweep.json", "sweep.png")
 
 
 def _add_train(sub) -> None:
@@ -278,23 +375,36 @@ def _add_train(sub) -> None:
                                    "config, versions, metrics.csv, learning_curve.png, result.json, "
                                    "orbax checkpoints, then evaluates the policy (eval.json, video).")
     _add_config_args(p)
-    p.add_argument("--resume", action="store_true", help="continue from the last checkpoint in --out")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in --out from its last checkpoint, with its config.json "
+                        "(an error when --out holds no checkpoint)")
+    p.add_argument("--force", action="store_true",
+                   help="replace the run already in --out (its files are deleted first)")
     p.add_argument("--eval-episodes", type=int, default=8, help="deterministic eval episodes (0: skip)")
     p.add_argument("--video", choices=("auto", "gif", "mp4", "none"), default="auto")
     p.set_defaults(func=cmd_train)
 
 
 def cmd_train(args) -> int:
-    cfg, _ = _load_train_config(args)
+    if args.resume and args.force:
+        raise UsageError("--resume and --force exclude each other: --resume continues the run in "
+                         "--out, --force replaces it")
+    _check_positive("--eval-episodes", args.eval_episodes, 0)
+    if args.out:
+        check_out_dir(args.out)
+    cfg, _ = _load_train_config(args, resume=args.resume)
+    out = Path(cfg.out_dir)
+    _check_train_out(args, out)
     setup_compilation_cache()
-    from walkerjax.train import WarmStartError, train
+    from walkerjax.train import remove_run, train
+    if args.force and not args.resume:
+        gone = remove_run(out)
+        if gone:
+            log(f"--force: deleted the previous run in {out}/ ({', '.join(gone)})")
     log(f"training {cfg.algo} on {cfg.env}: {cfg.iterations * cfg.batch_size:,d} env steps "
         f"({cfg.num_envs} envs x {cfg.rollout_length} steps x {cfg.iterations} iterations) "
-        f"in {cfg.num_segments} segments; compiling first (a minute on CPU)...")
-    try:
-        result = train(cfg, progress=True, resume=args.resume)
-    except WarmStartError as e:
-        raise UsageError(str(e)) from None
+        f"in {cfg.num_segments} segments")
+    result = train(cfg, progress=True, resume=args.resume, log=log)
     rows = [("compile [s]", f"{result.compile_seconds:.1f}"),
             ("wall [s]", f"{result.wall_seconds:.1f}")]
     if result.metrics:
@@ -313,15 +423,22 @@ def cmd_train(args) -> int:
 
 
 def _evaluate_run(program, params, out: Path, episodes: int, video: str, seed: int = 1) -> dict:
+    """Evaluates ``params`` and writes eval.json, eval_gait.png and the video into ``out``."""
     from walkerjax import evaluation, viz
     cfg = program.config
     policy = program.policy_fn(params)
     log(f"evaluating the deterministic policy on {episodes} episodes...")
     summary, traj = evaluation.evaluate(cfg.env, policy, episodes=episodes, seed=seed,
                                         env_overrides=dict(cfg.env_overrides), record_qpos=True,
-                                        episode_seconds=cfg.episode_seconds)
+                                        episode_seconds=cfg.episode_seconds, log=log)
     result = _summary_entries(summary)
+    result.update(seed=seed)
+    if summary.get("nonfinite_rate", 0) > 0:
+        result["nonfinite_rate"] = summary["nonfinite_rate"]
+        log(f"the policy output NaN or inf in {summary['nonfinite_rate']:.0%} of the episodes; "
+            "those episodes end there and count as falls")
     print_table(f"evaluation, {episodes} episodes", _summary_rows(result))
+    out.mkdir(parents=True, exist_ok=True)
     env = evaluation.get_eval_env(cfg.env, cfg.episode_seconds, **dict(cfg.env_overrides))
     viz.gait_figure(traj, summary["dt"], 0, out / "eval_gait.png", model=env, title=f"{cfg.env}: policy")
     if video != "none":
@@ -344,10 +461,16 @@ def _add_sweep(sub) -> None:
     p.add_argument("--devices", type=int, default=None,
                    help="shard the jobs over the first N local devices (default: all)")
     p.add_argument("--chunk-size", type=int, default=None, help="max jobs per compiled call")
+    p.add_argument("--force", action="store_true",
+                   help="overwrite the sweep.csv/json/png already in --out")
     p.set_defaults(func=cmd_sweep)
 
 
 def cmd_sweep(args) -> int:
+    _check_positive("--chunk-size", args.chunk_size)
+    _check_positive("--devices", args.devices)
+    if args.out:
+        check_out_dir(args.out)
     cfg, grid = _load_train_config(args)
     for spec in _flatten(args.grid):
         key, sep, values = spec.partition("=")
@@ -356,25 +479,40 @@ def cmd_sweep(args) -> int:
         grid[key.strip()] = [parse_value(v.strip()) for v in values.split(",")]
     if not grid:
         raise UsageError("no grid axes: pass --grid key=v1,v2 or a config file with a 'grid' mapping")
+    from walkerjax.sweep import expand_grid, sweep
+    from walkerjax.train import run_files
+    try:
+        jobs = expand_grid(cfg, grid)
+    except ConfigError:
+        raise
+    except ValueError as e:
+        raise UsageError(str(e).splitlines()[0]) from None
+    checked = set()
+    for _, job in jobs:             # env options (a grid may vary them): names, types, ranges
+        key = (job.env, job.backend, job.episode_seconds, repr(sorted(job.env_overrides.items())))
+        if key not in checked:
+            job.check_env()
+            checked.add(key)
+    out = check_out_dir(cfg.out_dir)
+    found = run_files(out)
+    if found:
+        raise UsageError(f"--out {out} holds a training run ({', '.join(found[:5])}); choose "
+                         "another --out for the sweep")
+    done = [n for n in SWEEP_FILES if (out / n).exists()]
+    if done and not args.force:
+        raise UsageError(f"--out {out} already holds a sweep ({', '.join(done)}); pass --force to "
+                         "overwrite it, or choose another --out")
+    n_jobs = len(jobs)
     setup_compilation_cache()
     import jax
-    from walkerjax.sweep import expand_grid, sweep
-    from walkerjax.train import WarmStartError
     devices = None
     if args.devices is not None:
         if not 1 <= args.devices <= jax.local_device_count():
             raise UsageError(f"--devices must be in 1..{jax.local_device_count()}")
         devices = jax.local_devices()[: args.devices]
-    try:
-        n_jobs = len(expand_grid(cfg, grid))
-    except ValueError as e:
-        raise UsageError(str(e)) from None
     log(f"sweep of {n_jobs} jobs on {cfg.env}; out {cfg.out_dir}")
-    try:
-        res = sweep(cfg.replace(out_dir=None), grid, devices=devices, chunk_size=args.chunk_size,
-                    out_dir=cfg.out_dir)
-    except WarmStartError as e:
-        raise UsageError(str(e)) from None
+    res = sweep(cfg.replace(out_dir=None), grid, devices=devices, chunk_size=args.chunk_size,
+                out_dir=cfg.out_dir)
     best = max(res.rows, key=lambda r: r["final_return"])
     print_table(f"sweep: {n_jobs} jobs in {res.programs} compiled program(s)", [
         ("compile [s]", f"{res.compile_seconds:.1f}"), ("wall [s]", f"{res.wall_seconds:.1f}"),
@@ -386,22 +524,55 @@ def cmd_sweep(args) -> int:
 
 
 def _add_eval(sub) -> None:
-    p = sub.add_parser("eval", help="evaluate a trained run (reads RUN_DIR/config.json and params)")
+    p = sub.add_parser("eval", help="evaluate a trained run (reads RUN_DIR/config.json and params)",
+                       description="Evaluates a run's final policy deterministically; writes "
+                                   "eval.json, eval_gait.png and a video into "
+                                   "RUN_DIR/eval/NAME/ (the training's own evaluation in RUN_DIR "
+                                   "is left as it is).")
     p.add_argument("run_dir", help="output directory of 'walkerjax train'")
-    p.add_argument("--episodes", type=int, default=20)
-    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--episodes", type=int, default=20, help="number of episodes (default 20)")
+    p.add_argument("--seed", type=int, default=1, help="PRNG seed of the resets (default 1)")
+    p.add_argument("--name", default=None,
+                   help="subdirectory of RUN_DIR/eval/ to write (default: the date and time, "
+                        "e.g. 20261215-142501)")
+    p.add_argument("--force", action="store_true", help="overwrite RUN_DIR/eval/NAME/ if it exists")
     p.add_argument("--video", choices=("auto", "gif", "mp4", "none"), default="auto")
     p.set_defaults(func=cmd_eval)
 
 
+def _eval_out(run_dir: Path, name: str | None, force: bool) -> Path:
+    if name is not None:
+        if not name or name in (".", "..") or "/" in name or os.sep in name:
+            raise UsageError(f"--name {name!r} must be a plain directory name (no '/')")
+        out = run_dir / "eval" / name
+        check_out_dir(out, "--name")
+        if out.exists() and any(out.iterdir()) and not force:
+            raise UsageError(f"{out} already holds an evaluation; pass --force to overwrite it, "
+                             "or choose another --name")
+        return out
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    out, i = run_dir / "eval" / stamp, 1
+    while out.exists():
+        i += 1
+        out = run_dir / "eval" / f"{stamp}-{i}"
+    check_out_dir(out, "RUN_DIR")
+    return out
+
+
 def cmd_eval(args) -> int:
+    _check_positive("--episodes", args.episodes)
+    if not 0 <= args.seed < 2 ** 32:
+        raise UsageError(f"--seed must be in [0, 2**32), got {args.seed}")
+    run_dir = Path(args.run_dir)
+    from walkerjax.train import NoRunError, load_run, read_run_config
+    if not (run_dir / "config.json").is_file() or not (run_dir / "params").is_dir():
+        raise NoRunError(f"{run_dir} holds no finished run (config.json and params/)")
+    cfg = read_run_config(run_dir)
+    cfg.check_env()
+    out = _eval_out(run_dir, args.name, args.force)
     setup_compilation_cache()
-    from walkerjax.train import load_run
-    try:
-        program, params = load_run(args.run_dir)
-    except (FileNotFoundError, ValueError) as e:
-        raise UsageError(str(e).splitlines()[0]) from None
-    _evaluate_run(program, params, Path(args.run_dir), args.episodes, args.video, args.seed)
+    program, params = load_run(run_dir)
+    _evaluate_run(program, params, out, args.episodes, args.video, args.seed)
     return 0
 
 
@@ -438,8 +609,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         args = parser.parse_args(argv)
         return int(args.func(args) or 0)
-    except UsageError as e:
-        print(f"{PROG}: error: {e}", file=sys.stderr, flush=True)
+    except (UsageError, ConfigError) as e:
+        msg = " ".join(str(e).split("\n")[0].split()) or type(e).__name__
+        print(f"{PROG}: error: {msg}", file=sys.stderr, flush=True)
         raise SystemExit(2) from None
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)

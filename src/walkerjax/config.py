@@ -19,6 +19,8 @@ from __future__ import annotations
 import ast
 import dataclasses
 import json
+import numbers
+import os
 from pathlib import Path
 from typing import Any, Mapping, NamedTuple
 
@@ -30,6 +32,28 @@ from walkerjax.networks import ARCHITECTURES
 ALGOS = ("ppo", "trpo", "bc")
 LR_SCHEDULES = ENT_SCHEDULES = CLIP_SCHEDULES = ("constant", "linear", "cosine")
 BETA_SCHEDULES = ("linear", "exponential")
+
+
+_POSITIVE_INTS = ("num_envs", "rollout_length", "epochs", "minibatches", "segments", "cg_iters",
+                  "max_backtracks", "bc_epochs", "bc_batch_size", "total_steps", "bc_steps")
+_BOOLS = ("state_dependent_std", "squash", "normalize_obs", "normalize_advantage",
+          "normalize_reward", "bc_init", "checkpoint")
+BACKENDS = ("jax", "warp", "mujoco")   # must match walkerjax.envs.base.BACKENDS
+_TRUE, _FALSE = ("true", "yes", "on", "1"), ("false", "no", "off", "0")
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, numbers.Integral) and not isinstance(v, bool)
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, numbers.Real) and not isinstance(v, bool) and v == v    # not NaN
+
+
+class ConfigError(ValueError):
+    """A bad input (config field, ``env.*`` option, config file, run directory, checkpoint): one
+    line naming the field or file, the bad value and what is allowed. The command line prints it
+    as ``walkerjax: error: ...`` and exits with code 2, before anything compiles."""
 
 
 class HParams(NamedTuple):
@@ -165,41 +189,41 @@ class TrainConfig:
         return {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
 
     def validate(self) -> "TrainConfig":
-        """Raises ValueError naming the field, its value and what is allowed."""
+        """Raises :class:`ConfigError` (one line) naming the field, its value and what is
+        allowed. Types are strict: integers are ``int`` (not 2.5, not ``True``), booleans ``bool``,
+        numbers ``int`` or ``float``; every field is checked before any cross-field rule."""
         from walkerjax.envs import available
 
         def bad(field, allowed):
-            raise ValueError(f"TrainConfig.{field}={getattr(self, field)!r} is invalid: {allowed}")
+            raise ConfigError(f"TrainConfig.{field}={getattr(self, field)!r} is invalid: {allowed}")
 
-        if self.env not in available():
-            bad("env", f"choose one of {available()}")
-        if self.backend not in ("jax", "warp"):
-            bad("backend", "choose 'jax' or 'warp'")
-        if self.algo not in ALGOS:
-            bad("algo", f"choose one of {ALGOS}")
-        if self.arch not in ARCHITECTURES:
-            bad("arch", f"choose one of {sorted(ARCHITECTURES)}")
-        for f, options in (("lr_schedule", LR_SCHEDULES), ("ent_schedule", ENT_SCHEDULES),
-                           ("clip_schedule", CLIP_SCHEDULES), ("beta_schedule", BETA_SCHEDULES),
-                           ("bc_loss", BC_LOSSES)):
-            if getattr(self, f) not in options:
-                bad(f, f"choose one of {options}")
-        for f in ("num_envs", "rollout_length", "epochs", "minibatches", "segments", "cg_iters",
-                  "max_backtracks", "bc_epochs", "bc_batch_size", "total_steps", "bc_steps"):
-            if not isinstance(getattr(self, f), int) or getattr(self, f) < 1:
+        # --- types and ranges of single fields ---------------------------------------------------
+        for f, options in (("env", available()), ("backend", BACKENDS), ("algo", ALGOS),
+                           ("arch", sorted(ARCHITECTURES)), ("lr_schedule", LR_SCHEDULES),
+                           ("ent_schedule", ENT_SCHEDULES), ("clip_schedule", CLIP_SCHEDULES),
+                           ("beta_schedule", BETA_SCHEDULES), ("bc_loss", BC_LOSSES)):
+            v = getattr(self, f)
+            if not isinstance(v, str) or v not in options:
+                bad(f, f"choose one of {tuple(options)}")
+        for f in _POSITIVE_INTS:
+            if not _is_int(getattr(self, f)) or getattr(self, f) < 1:
                 bad(f, "must be a positive integer")
-        if self.batch_size % self.minibatches:
-            bad("minibatches", f"must divide the batch num_envs*rollout_length = {self.batch_size}")
-        if self.algo != "bc" and self.total_steps < self.batch_size:
-            bad("total_steps", f"must be at least one iteration, num_envs*rollout_length = {self.batch_size}")
+        if not _is_int(self.seed) or not 0 <= self.seed < 2 ** 32:
+            bad("seed", "must be an integer in [0, 2**32)")
+        for f in _BOOLS:
+            if not isinstance(getattr(self, f), bool):
+                bad(f, "must be a boolean: true or false")
         for f in ("policy_hidden", "value_hidden"):
             v = getattr(self, f)
-            if v is not None and (not v or any(int(h) < 1 for h in v)):
-                bad(f, "must be a non-empty tuple of positive layer widths, or None")
-        for f in (*NUMERIC_FIELDS, "init_std"):
+            if v is not None and (not isinstance(v, (tuple, list)) or not v
+                                  or not all(_is_int(h) and h >= 1 for h in v)):
+                bad(f, "must be a non-empty tuple of positive layer widths, e.g. (64, 64), or None")
+        for f in (*NUMERIC_FIELDS, "init_std", "bc_holdout"):
             v = getattr(self, f)
-            if v is None or isinstance(v, (str, bytes)):
-                bad(f, "must be a number")
+            if not _is_number(v):
+                hint = (" (a trailing comma makes a tuple)" if isinstance(v, tuple)
+                        else " (not NaN)" if isinstance(v, float) else "")
+                bad(f, f"must be a number{hint}")
         positive = ("learning_rate", "clip_eps", "max_grad_norm", "reward_scale", "reward_clip",
                     "max_kl", "bc_learning_rate", "init_std", "beta_decay")
         for f in positive:
@@ -215,18 +239,76 @@ class TrainConfig:
             bad("backtrack_coef", "must be in (0, 1)")
         if not 0 < self.bc_holdout < 1:
             bad("bc_holdout", "must be in (0, 1)")
-        if self.episode_seconds is not None and not self.episode_seconds > 0:
-            bad("episode_seconds", "must be > 0 or None")
-        if not isinstance(self.env_overrides, Mapping):
-            bad("env_overrides", "must be a mapping of env constructor options")
+        if self.episode_seconds is not None and not (_is_number(self.episode_seconds)
+                                                     and self.episode_seconds > 0):
+            bad("episode_seconds", "must be a number > 0, or None (the env's episode length)")
+        if not isinstance(self.env_overrides, Mapping) or not all(
+                isinstance(k, str) for k in self.env_overrides):
+            bad("env_overrides", "must be a mapping of env constructor options (env.NAME=...)")
+        if self.init_from is not None and (not isinstance(self.init_from, str) or not self.init_from):
+            bad("init_from", "must be a run directory written by train (a path), or None")
+        if self.out_dir is not None and (not isinstance(self.out_dir, (str, os.PathLike))
+                                         or not str(self.out_dir)):
+            bad("out_dir", "must be a directory path, or None")
+        # --- rules across fields -----------------------------------------------------------------
+        if self.batch_size % self.minibatches:
+            bad("minibatches", f"must divide the batch num_envs*rollout_length = {self.batch_size}")
+        if self.algo != "bc" and self.total_steps < self.batch_size:
+            bad("total_steps", f"must be at least one iteration, num_envs*rollout_length = {self.batch_size}")
         if self.init_from is not None:
-            if not isinstance(self.init_from, str) or not self.init_from:
-                bad("init_from", "must be a run directory written by train (a path), or None")
             for f, clash in (("bc_init", self.bc_init), ("algo", self.algo == "bc")):
                 if clash:
                     bad("init_from", f"cannot be combined with {f}={getattr(self, f)!r} "
                                      "(both set the initial policy); leave one of them unset")
         return self
+
+    def check_env(self) -> "TrainConfig":
+        """Checks ``env_overrides`` against the env's constructor (names, types, the env's own
+        range checks) by building the env once, uncompiled; raises :class:`ConfigError` naming
+        the ``env.NAME`` option. Call after :meth:`validate`."""
+        check_env_options(self.env, self.env_overrides, backend=self.backend,
+                          episode_seconds=self.episode_seconds)
+        return self
+
+
+def check_env_options(env: str, overrides: Mapping[str, Any], *, backend: str = "jax",
+                      episode_seconds: float | None = None) -> None:
+    """Raises :class:`ConfigError` naming ``env.NAME=value`` when env ``env`` has no such
+    constructor option, the value's type differs from the option's default (strict: an int
+    option takes an int, a bool option a bool), or the env's constructor rejects it. Builds the
+    env (no compilation)."""
+    import inspect
+
+    from walkerjax.envs import _REGISTRY, make_env
+    ctor, _, defaults = _REGISTRY[env]
+    params = inspect.signature(ctor).parameters
+    for k, v in overrides.items():
+        shown = f"env.{k}={v!r}"
+        if k in ("backend", "warp_worlds") and k in params:
+            raise ConfigError(f"{shown} is set by TrainConfig (backend=..., num_envs=...), not "
+                              "as an env option")
+        if k not in params:
+            close = [p for p in params if k.split("_")[0] in p and p != "self"]
+            hint = f" (did you mean {close[:3]}?)" if close else ""
+            raise ConfigError(f"{shown} is not an option of env {env!r}{hint}; options: "
+                              f"{', '.join(p for p in params if p not in ('backend', 'warp_worlds'))}")
+        default = defaults.get(k, params[k].default)
+        kind = ("a boolean: true or false" if isinstance(default, bool) and not isinstance(v, bool)
+                else "an integer" if isinstance(default, int) and not isinstance(default, bool)
+                and not _is_int(v)
+                else "a number" if isinstance(default, float) and not _is_number(v)
+                else "a string" if isinstance(default, str) and not isinstance(v, str)
+                else None)
+        if kind:
+            raise ConfigError(f"{shown} is invalid for env {env!r}: must be {kind} "
+                              f"(default {default!r})")
+    try:
+        make_env(env, backend=backend, episode_seconds=episode_seconds, **dict(overrides))
+    except (ValueError, TypeError) as e:
+        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+        named = [k for k in overrides if k in msg] or list(overrides)
+        what = ", ".join(f"env.{k}={overrides[k]!r}" for k in named) or f"env {env!r}"
+        raise ConfigError(f"{what} is invalid for env {env!r}: {msg}") from None
 
 
 def _freeze(v):
@@ -249,23 +331,39 @@ _FIELD_TYPES = {f.name: f for f in dataclasses.fields(TrainConfig)}
 
 
 def _coerce(name: str, value: Any) -> Any:
-    """Converts a parsed value to the field's type (YAML/CLI give lists, ints for floats, ...)."""
+    """Converts a parsed value to the field's type where that is exact (YAML/CLI give lists for
+    tuples, ints for floats, strings for YAML 1.1 floats like ``1e-3``, ``true``/``yes``/``1`` for
+    booleans); anything else is left as it is for :meth:`TrainConfig.validate` to name (so
+    ``bc_init=ture`` is an error, not False, and ``seed=1.5`` is not truncated)."""
     default = _FIELD_TYPES[name].default
-    if name in ("policy_hidden", "value_hidden") and value is not None:
-        return tuple(int(v) for v in (value if isinstance(value, (list, tuple)) else [value]))
+    if name in ("policy_hidden", "value_hidden"):
+        if isinstance(value, list):
+            return tuple(value)
+        return (value,) if _is_int(value) else value
     if isinstance(default, bool):
-        if isinstance(value, str):
-            return value.lower() in ("1", "true", "yes", "on")
-        return bool(value)
-    if isinstance(default, float) and isinstance(value, (int, float)) and not isinstance(value, bool):
-        return float(value)
-    if isinstance(default, float) and isinstance(value, str):   # YAML 1.1 reads 1e-3 as a string
-        try:
+        if isinstance(value, str) and value.strip().lower() in _TRUE + _FALSE:
+            return value.strip().lower() in _TRUE
+        if _is_int(value) and value in (0, 1):
+            return bool(value)
+        return value
+    if name in NUMERIC_FIELDS or name in ("init_std", "bc_holdout", "episode_seconds"):
+        if _is_number(value):
             return float(value)
-        except ValueError:
-            return value    # validate() names the field
-    if isinstance(default, int) and isinstance(value, float) and value.is_integer():
-        return int(value)
+        if isinstance(value, str):        # YAML 1.1 reads 1e-3 as a string
+            try:
+                return float(value)
+            except ValueError:
+                return value
+        return value
+    if _is_int(default):
+        if isinstance(value, float) and value.is_integer():
+            return int(value)             # 16.0, YAML's 1.0e+6
+        if isinstance(value, str):        # YAML 1.1 reads 1e6 as a string
+            try:
+                f = float(value)
+            except ValueError:
+                return value
+            return int(f) if f.is_integer() else value
     return value
 
 
@@ -278,13 +376,16 @@ def from_dict(d: Mapping[str, Any], base: TrainConfig | None = None) -> TrainCon
         if key.startswith("env."):
             env_over[key[4:]] = value
         elif key == "env_overrides":
+            if not isinstance(value, (Mapping, type(None))):
+                raise ConfigError(f"TrainConfig.env_overrides={value!r} is invalid: must be a "
+                                  "mapping of env constructor options (env.NAME=...)")
             env_over.update(value or {})
         elif key in _FIELD_TYPES:
             changes[key] = _coerce(key, value)
         else:
             close = [f for f in _FIELD_TYPES if key.split("_")[0] in f]
             hint = f" (did you mean {close[:3]}?)" if close else ""
-            raise ValueError(f"unknown config field {key!r}{hint}; use env.NAME=... for env options")
+            raise ConfigError(f"unknown config field {key!r}{hint}; use env.NAME=... for env options")
     return dataclasses.replace(base, env_overrides=env_over, **changes)
 
 
@@ -301,27 +402,57 @@ def apply_overrides(config: TrainConfig, pairs: list[str]) -> TrainConfig:
     d = {}
     for pair in pairs:
         if "=" not in pair:
-            raise ValueError(f"--set expects key=value, got {pair!r}")
+            raise ConfigError(f"--set expects key=value, got {pair!r}")
         key, text = pair.split("=", 1)
         d[key.strip()] = parse_value(text.strip())
     return from_dict(d, config)
 
 
-def load_config(path: str | Path, base: TrainConfig | None = None, with_grid: bool = False):
-    """Reads a YAML or JSON file of config fields; a top-level ``grid`` mapping (for sweeps) is
-    returned alongside when ``with_grid``, else rejected."""
+def read_mapping(path: str | Path, what: str = "config fields") -> dict:
+    """A YAML (``.yaml``/``.yml``) or JSON file's top-level mapping; a missing or unreadable file,
+    a parse error (with its line and column) or another top level raise :class:`ConfigError`
+    naming the file."""
     path = Path(path)
-    text = path.read_text()
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such file") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise ConfigError(f"{path}: cannot read it ({e})") from None
     if path.suffix in (".yaml", ".yml"):
         import yaml
-        data = yaml.safe_load(text) or {}
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError as e:
+            mark = getattr(e, "problem_mark", None) or getattr(e, "context_mark", None)
+            where = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark else str(path)
+            problem = getattr(e, "problem", None) or str(e).splitlines()[0]
+            raise ConfigError(f"{where}: invalid YAML: {problem}") from None
+        data = {} if data is None else data
     else:
-        data = json.loads(text)
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as e:
+            raise ConfigError(f"{path}:{e.lineno}:{e.colno}: invalid JSON: {e.msg}") from None
     if not isinstance(data, Mapping):
-        raise ValueError(f"{path}: expected a mapping of config fields at the top level")
-    data = dict(data)
+        raise ConfigError(f"{path}: expected a mapping of {what} at the top level, "
+                          f"got {type(data).__name__}")
+    return dict(data)
+
+
+def load_config(path: str | Path, base: TrainConfig | None = None, with_grid: bool = False):
+    """Reads a YAML or JSON file of config fields; a top-level ``grid`` mapping (for sweeps) is
+    returned alongside when ``with_grid``, else rejected. Errors (:class:`ConfigError`) name the
+    file."""
+    path = Path(path)
+    data = read_mapping(path)
     grid = data.pop("grid", None) or {}
     if grid and not with_grid:
-        raise ValueError(f"{path}: has a 'grid' mapping; use walkerjax.sweep / 'walkerjax sweep'")
-    config = from_dict(data, base)
+        raise ConfigError(f"{path}: has a 'grid' mapping; use walkerjax.sweep / 'walkerjax sweep'")
+    if not isinstance(grid, Mapping):
+        raise ConfigError(f"{path}: 'grid' must be a mapping of field: [values], got {grid!r}")
+    try:
+        config = from_dict(data, base)
+    except ConfigError as e:
+        raise ConfigError(f"{path}: {e}") from None
     return (config, dict(grid)) if with_grid else config

@@ -26,6 +26,8 @@ key                    shape        meaning
 ``foot_contact``       (T, N, F)    foot-ground contact (0/1), if the env provides it
 ``fell``               (T, N)       1 where the step ended the episode by a fall, if the env
                                     reports ``metrics["fell"]`` (else every termination is a fall)
+``nonfinite_action``   (T, N)       1 where the policy's action held NaN or inf: the env did not
+                                    step, the episode ended there and counts as a fall
 ``terrain``            pytree (N..) the episode's course, if the env keeps ``info["terrain"]``
 =====================  ===========  ======================================================
 
@@ -58,7 +60,7 @@ PolicyFn = Callable[[State], jax.Array]
 SUMMARY_KEYS = ("episodes", "mean_distance", "std_distance", "mean_speed", "fall_rate",
                 "mean_return", "std_return", "mean_length_s")
 _RESERVED = {"reward", "done", "truncation", "alive", "action", "obs", "x0", "qpos", "qvel",
-             "qpos0", "foot_heights", "foot_contact", "terrain"}
+             "qpos0", "foot_heights", "foot_contact", "terrain", "nonfinite_action"}
 
 _PROGRAMS: dict = {}
 _MAX_PROGRAMS = 16
@@ -136,11 +138,16 @@ def _build_program(env: Env, policy_static, num_envs: int, num_steps: int, recor
 
     def one_step(policy, state: State, alive: jax.Array):
         action = policy(state)
-        new = env.step(state, action)
-        new = _freeze(new, state, alive > 0)
+        # A NaN / inf action ends the episode where it is, as a failure: the env does not step
+        # (its state stays finite), the step earns nothing and counts as a fall.
+        bad = jnp.logical_not(jnp.all(jnp.isfinite(action))).astype(alive.dtype)
+        new = env.step(state, jnp.where(bad > 0, jnp.zeros_like(action), action))
+        new = _freeze(new, state, (alive > 0) & (bad == 0))
+        new = new.replace(done=jnp.maximum(new.done, bad).astype(new.done.dtype))
         data = new.pipeline_state
-        out = {"reward": new.reward * alive, "done": new.done * alive,
-               "truncation": new.info.get("truncation", jnp.zeros(())) * alive,
+        trunc = new.info.get("truncation", jnp.zeros(()))
+        out = {"reward": new.reward * alive * (1 - bad), "done": new.done * alive,
+               "truncation": trunc * alive * (1 - bad), "nonfinite_action": bad * alive,
                "alive": alive, "action": action, "obs": state.obs}
         for k, v in new.metrics.items():
             if k not in _RESERVED:
@@ -250,6 +257,8 @@ def episode_stats(traj: dict[str, np.ndarray], dt: float) -> dict[str, np.ndarra
         fell = terminated.sum(0) > 0
     else:   # no truncation flag: an episode that ended before the last recorded step fell
         fell = (done.sum(0) > 0) & (length < T)
+    if "nonfinite_action" in traj:    # a NaN / inf action is a failure, never walking
+        fell = fell | ((np.asarray(traj["nonfinite_action"], np.float64) * alive).sum(0) > 0)
     ret = (np.asarray(traj["reward"], np.float64) * alive).sum(0)
     return {"length": length, "time": time_s, "distance": distance, "speed": speed,
             "fell": fell, "return": ret}
@@ -260,7 +269,9 @@ def summarize(traj: dict[str, np.ndarray], dt: float) -> dict[str, float]:
 
     ``mean_speed`` is each episode's distance over its survived time, averaged over episodes;
     ``fall_rate`` is the fraction of episodes terminated before the time limit; distances are
-    torso ``x_position`` at the episode's last step minus at reset.
+    torso ``x_position`` at the episode's last step minus at reset. An episode whose policy
+    output NaN or inf ends at that step and counts as a fall; ``nonfinite_rate`` is the fraction
+    of such episodes.
     """
     s = episode_stats(traj, dt)
     summary = {"episodes": int(s["length"].shape[0]),
@@ -271,6 +282,10 @@ def summarize(traj: dict[str, np.ndarray], dt: float) -> dict[str, float]:
             "mean_return": float(np.mean(s["return"])),
             "std_return": float(np.std(s["return"])),
             "mean_length_s": float(np.mean(s["time"]))}
+    if "nonfinite_action" in traj:
+        alive = np.asarray(traj["alive"], np.float64)
+        summary["nonfinite_rate"] = float(np.mean(
+            (np.asarray(traj["nonfinite_action"], np.float64) * alive).sum(0) > 0))
     if "finished" in traj:     # envs with a finish line (BipedalWalker)
         alive = np.asarray(traj["alive"], np.float64)
         summary["finish_rate"] = float(np.mean((np.asarray(traj["finished"]) * alive).sum(0) > 0))

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
+import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any, Callable
@@ -12,7 +15,7 @@ import jax
 import numpy as np
 
 from walkerjax import checkpoint as ckpt, normalization
-from walkerjax.config import TrainConfig
+from walkerjax.config import ConfigError, TrainConfig, read_mapping
 from walkerjax.reporting import ProgressPrinter, run_info, write_metrics_csv
 from walkerjax.training import Program, TrainState
 
@@ -49,14 +52,37 @@ class TrainResult:
         return float(r[-1]) if r is not None and len(r) else float("nan")
 
 
-def _compile(fn, *args):
+def _compile(fn, *args, name: str = "program", log: Callable[[str], None] | None = None,
+             heartbeat_s: float = 30.0):
+    """Ahead-of-time compile of ``jax.jit(fn)`` for ``args``; with ``log``, a line when it starts,
+    one every ``heartbeat_s`` seconds while it lasts, and one with its time when done."""
     t = time.perf_counter()
-    compiled = jax.jit(fn).lower(*args).compile()
-    return compiled, time.perf_counter() - t
+    stop = threading.Event()
+    if log:
+        log(f"compiling the {name}...")
+
+        def beat():
+            while not stop.wait(heartbeat_s):
+                log(f"still compiling the {name} ({time.perf_counter() - t:.0f} s so far)...")
+
+        threading.Thread(target=beat, daemon=True).start()
+    try:
+        compiled = jax.jit(fn).lower(*args).compile()
+    finally:
+        stop.set()
+    dt = time.perf_counter() - t
+    if log:
+        log(f"compiling the {name}: done in {dt:.1f} s")
+    return compiled, dt
+
+
+def _stderr_log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
 
 
 def train(config: TrainConfig, *, progress: bool | None = None,
-          callback: Callable[[dict], Any] | None = None, resume: bool = False) -> TrainResult:
+          callback: Callable[[dict], Any] | None = None, resume: bool = False,
+          log: Callable[[str], None] | None = None) -> TrainResult:
     """Trains one job; see :class:`walkerjax.TrainConfig` for the knobs.
 
     The whole loop is one compiled program run in ``config.segments`` calls; between calls it
@@ -64,10 +90,17 @@ def train(config: TrainConfig, *, progress: bool | None = None,
     more than one segment), calls ``callback(info_dict)``, writes an orbax checkpoint and, with
     ``resume=True``, continues from the last checkpoint in ``config.out_dir``. With
     ``config.init_from`` the run starts from that run's params (:func:`load_warm_start`).
+
+    ``log`` receives status lines: each compile's start, a heartbeat during long compiles, its
+    time, and "resumed from segment N of M" (default: stderr when progress lines are on). A
+    resume without a checkpoint starts from scratch with a notice (the command line refuses it
+    instead); a garbled checkpoint raises :class:`walkerjax.checkpoint.CheckpointError`.
     """
     t_start = time.perf_counter()
     program = Program(config)
     c = program.config
+    show = (c.num_segments > 1) if progress is None else progress
+    log = log or (_stderr_log if show else None)
     hp = c.hparams()
     key = jax.random.PRNGKey(c.seed)
     start = load_warm_start(program)
@@ -76,19 +109,29 @@ def train(config: TrainConfig, *, progress: bool | None = None,
         save_run(c, None, out)
         (out / "run_info.json").write_text(json.dumps(run_info(), indent=2))
 
-    init, t_init = _compile(program.init, key, hp, start)
+    init, t_init = _compile(program.init, key, hp, start, log=log,
+                            name="init program" + (" (with behaviour cloning)"
+                                                   if c.bc_init or c.algo == "bc" else ""))
     state, bc_metrics = init(key, hp, start)
     if c.algo == "bc":
         return _finish(program, state, {}, jax.device_get(bc_metrics), t_init, float("nan"),
                        t_start, out)
 
-    segment, t_seg = _compile(program.run_segment, state, hp)
+    segment, t_seg = _compile(program.run_segment, state, hp, log=log,
+                              name=f"training segment ({program.iterations_per_segment} iterations)")
     start_segment = 0
     history: list[dict] = []
     if resume and out and ckpt.latest(out) is not None:
         state, start_segment = ckpt.restore(out, state)
+        ckpt.check_finite({k: getattr(state, k) for k in _LEARNED}, str(ckpt.latest(out)))
         history = _load_history(out, start_segment * program.iterations_per_segment)
-    show = (c.num_segments > 1) if progress is None else progress
+        if log:
+            left = c.num_segments - start_segment
+            log(f"resumed from segment {start_segment} of {c.num_segments} "
+                f"({start_segment * program.iterations_per_segment * c.batch_size:,d} env steps "
+                f"done); " + (f"{left} segment(s) to go" if left > 0 else "nothing left to train"))
+    elif resume and log:
+        log(f"no checkpoint in {out}: starting from scratch")
     printer = ProgressPrinter(c.iterations * c.batch_size, enabled=show)
     timed_steps, timed_seconds = 0, 0.0
     for seg in range(start_segment, c.num_segments):
@@ -115,6 +158,10 @@ def train(config: TrainConfig, *, progress: bool | None = None,
     metrics = {k: np.concatenate([h[k] for h in history]) for k in history[0]} if history else {}
     return _finish(program, state, metrics, jax.device_get(bc_metrics), t_init + t_seg, sps,
                    t_start, out)
+
+
+# The learned parts of a TrainState: a resumed checkpoint must hold finite values there.
+_LEARNED = ("policy", "value", "opt_state", "obs_stats", "reward_stats")
 
 
 def _history_path(out: Path) -> Path:
@@ -164,12 +211,51 @@ def _finish(program, state: TrainState, metrics, bc_metrics, compile_s, sps, t_s
     return result
 
 
-def _run_program(run_dir: Path) -> Program:
+class NoRunError(ConfigError, FileNotFoundError):
+    """A directory that holds no finished ``train`` run (config.json and params/)."""
+
+
+def read_run_config(run_dir: str | Path) -> TrainConfig:
+    """The validated config of a run directory's ``config.json``; :class:`ConfigError` naming the
+    file when it is unreadable or holds a bad config."""
     from walkerjax.config import from_dict
+    cfg_path = Path(run_dir) / "config.json"
+    try:
+        return from_dict(read_mapping(cfg_path, "TrainConfig fields")).validate()
+    except ConfigError as e:
+        msg = str(e)
+        raise ConfigError(msg if msg.startswith(str(cfg_path)) else f"{cfg_path}: {msg}") from None
+
+
+def _run_program(run_dir: Path) -> Program:
     cfg_path = run_dir / "config.json"
-    if not cfg_path.exists() or not (run_dir / "params").exists():
-        raise FileNotFoundError(f"{run_dir} holds no finished run (config.json and params/)")
-    return Program(from_dict(json.loads(cfg_path.read_text())))
+    if not cfg_path.is_file() or not (run_dir / "params").is_dir():
+        raise NoRunError(f"{run_dir} holds no finished run (config.json and params/)")
+    return Program(read_run_config(run_dir))
+
+
+# What train() writes into a run directory (and ``walkerjax eval`` under eval/).
+RUN_FILES = ("config.json", "run_info.json", "metrics.csv", "learning_curve.png", "result.json",
+             "checkpoints", "params", "eval.json", "eval_gait.png", "eval_episode.gif",
+             "eval_episode.mp4", "eval")
+
+
+def run_files(out: str | Path) -> list[str]:
+    """The entries of :data:`RUN_FILES` present in ``out`` (empty when it is no run)."""
+    out = Path(out)
+    return [n for n in RUN_FILES if (out / n).exists()] if out.is_dir() else []
+
+
+def remove_run(out: str | Path) -> list[str]:
+    """Deletes a run's files (:data:`RUN_FILES`) from ``out``, nothing else; returns their names."""
+    gone = run_files(out)
+    for name in gone:
+        p = Path(out) / name
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p)
+        else:
+            p.unlink()
+    return gone
 
 
 def _load_params(program: Program, run_dir: Path) -> dict:
@@ -198,7 +284,7 @@ def load_run(run_dir: str | Path) -> tuple[Program, dict]:
     return program, _load_params(program, Path(run_dir))
 
 
-class WarmStartError(ValueError):
+class WarmStartError(ConfigError):
     """``init_from`` names no finished run, or one whose networks or env sizes do not fit."""
 
 
@@ -227,7 +313,7 @@ def load_warm_start(program: Program) -> dict | None:
     run_dir = Path(program.config.init_from)
     try:
         source = _run_program(run_dir)
-    except FileNotFoundError as e:
+    except ConfigError as e:
         raise WarmStartError(f"TrainConfig.init_from={str(run_dir)!r} is invalid: {e}") from None
     diffs = [f"{name} {get(source)} there vs {get(program)} here"
              for name, get in _WARM_START_KEYS.items() if get(source) != get(program)]
