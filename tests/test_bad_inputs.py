@@ -86,6 +86,8 @@ CASES = {
                            "env.ctrl_hzz=50 is not an option of env 'passive_walker'"),
     "env option backend": (_train("--set", "env.backend=warp"),
                            "env.backend='warp' is set by TrainConfig"),
+    "expert env option": (["expert", PW, "--set", "ctrl_hz=abc", "--out", "{tmp}/e"],
+                          "env.ctrl_hz='abc' is invalid for env 'passive_walker'"),
     "sweep grid env option": (_sweep(grid="env.ctrl_hz=50,7"), "env.ctrl_hz=7 is invalid"),
     "sweep grid seed": (_sweep(grid="seed=0,1.5"), "TrainConfig.seed=1.5 is invalid"),
     # flags

@@ -167,6 +167,8 @@ def cmd_expert(args) -> int:
         raise UsageError(f"--seconds must be > 0, got {args.seconds}")
     check_out_dir(args.out)
     overrides = parse_overrides(_flatten(args.overrides))
+    from walkerjax.config import check_env_options
+    check_env_options(args.env, overrides, episode_seconds=args.seconds)
     setup_compilation_cache()
 
     from walkerjax import evaluation, viz
