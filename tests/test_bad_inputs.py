@@ -281,3 +281,21 @@ def test_policy_that_outputs_nan_falls_and_never_walks():
     assert np.isfinite(nan["mean_distance"]) and abs(nan["mean_distance"]) < 0.05
     assert nan["mean_return"] == 0.0
     assert ok["nonfinite_rate"] == 0.0 and ok["mean_length_s"] > env.dt
+
+
+def test_train_that_diverges_exits_1_without_evaluating(tmp_path, monkeypatch, capsys):
+    """Final params with NaN (a run that diverged) are one error line and exit code 1."""
+    import types
+    train_mod = importlib.import_module("walkerjax.train")
+
+    def fake_train(cfg, **kw):
+        return types.SimpleNamespace(compile_seconds=1.0, wall_seconds=2.0, metrics={},
+                                     bc_metrics={}, params={"policy": {"w": np.full(3, np.nan)}})
+
+    monkeypatch.setattr(train_mod, "train", fake_train)
+    monkeypatch.setattr(cli, "_evaluate_run", lambda *a, **k: pytest.fail("evaluated"))
+    capsys.readouterr()
+    assert cli.main(["train", PW, "--set", *SET, "--out", str(tmp_path / "run")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("walkerjax: error: training diverged: ['policy']['w'] holds 3 "
+                              "non-finite value(s)"), err

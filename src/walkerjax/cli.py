@@ -418,6 +418,13 @@ def cmd_train(args) -> int:
         rows.append(("BC held-out R^2 per action", r2))
     print_table(f"{cfg.algo} on {cfg.env}", rows)
     log(f"wrote {cfg.out_dir}/ (config.json, metrics.csv, learning_curve.png, result.json, checkpoints)")
+    from walkerjax.checkpoint import CheckpointError, check_finite
+    try:
+        check_finite(result.params, f"{cfg.out_dir}/params")
+    except CheckpointError as e:    # diverged: say so, exit 1, and evaluate nothing
+        print(f"{PROG}: error: training diverged: {str(e).split(': ', 1)[1]} (see "
+              f"{cfg.out_dir}/metrics.csv)", file=sys.stderr, flush=True)
+        return 1
     if args.eval_episodes > 0:
         _evaluate_run(result.program, result.params, Path(cfg.out_dir), args.eval_episodes,
                       args.video)
