@@ -13,10 +13,14 @@ import numpy as np
 
 
 def run_info() -> dict:
-    """Versions, accelerator and matmul precision, recorded with every result."""
+    """Versions, accelerator and matmul precision, the CPU and the thread counts of the native
+    MuJoCo backend's pools built in this process (``mujoco_threads``, empty when none), recorded
+    with every result."""
     import equinox
     import mujoco
     import optax
+
+    from walkerjax.envs.native import available_cpus, cpu_name, threads_in_use
     dev = jax.devices()[0]
     return {
         "jax": jax.__version__, "mujoco": mujoco.__version__, "equinox": equinox.__version__,
@@ -25,6 +29,7 @@ def run_info() -> dict:
         "device_count": jax.device_count(),
         "matmul_precision": str(jax.config.jax_default_matmul_precision or "default"),
         "x64": bool(jax.config.jax_enable_x64), "time": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "cpu": cpu_name(), "cpu_count": available_cpus(), "mujoco_threads": threads_in_use(),
     }
 
 

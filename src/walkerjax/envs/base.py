@@ -1,9 +1,16 @@
-"""Brax-style functional environment API on MuJoCo MJX.
+"""Brax-style functional environment API on MuJoCo MJX (and native MuJoCo).
 
 An environment is a pair of pure functions ``reset(key) -> State`` and ``step(state, action) -> State``
 acting on ONE environment; batch them with ``jax.vmap`` (see :class:`walkerjax.envs.wrappers.VmapWrapper`).
 Field names follow Brax (``pipeline_state``, ``obs``, ``reward``, ``done``, ``metrics``, ``info``) so
 code written against Brax / MuJoCo Playground environments reads the same here.
+
+Physics backends (``BACKENDS``): ``"jax"`` and ``"warp"`` are MJX's implementations
+(``pipeline_state`` is an ``mjx.Data``); ``"mujoco"`` is native C MuJoCo on a CPU thread pool,
+called from the compiled program (``pipeline_state`` is a
+:class:`walkerjax.envs.native.PhysicsState`). Env code reads only the interface both provide
+(see :mod:`walkerjax.envs.native`): qpos, qvel, act, time, ctrl, the derived fields the env
+lists in ``derived_fields``, ``replace`` and ``where``.
 """
 
 from __future__ import annotations
@@ -16,7 +23,7 @@ import jax.numpy as jnp
 import mujoco
 from mujoco import mjx
 
-BACKENDS = ("jax", "warp")
+BACKENDS = ("jax", "warp", "mujoco")
 
 
 @jax.tree_util.register_dataclass
@@ -70,15 +77,26 @@ class MjxEnv(Env):
     """Base class: holds the MuJoCo model, its MJX copy and the physics backend.
 
     ``n_substeps`` physics steps run per control step (control decimation); the control is held
-    constant across them. ``backend`` selects MJX's implementation: ``"jax"`` (pure JAX, any
-    device, differentiable) or ``"warp"`` (MuJoCo Warp through MJX's FFI; CUDA or the Warp CPU device).
+    constant across them. ``backend`` selects the physics: MJX's ``"jax"`` (pure JAX, any
+    device, differentiable) or ``"warp"`` (MuJoCo Warp through MJX's FFI; CUDA or the Warp CPU
+    device), or ``"mujoco"`` (native C MuJoCo on ``mujoco_threads`` CPU threads, 0: all; for
+    subclasses that set ``supports_native``).
+
+    ``derived_fields``: the MJX data fields beyond the state (qpos, qvel, act, time, ctrl) that
+    the env reads from ``pipeline_state``; the native backend computes only those.
     """
+
+    derived_fields: tuple[str, ...] = ()
+    supports_native = False   # envs that change the model per step (model=...) do not, yet
 
     def __init__(self, mj_model: mujoco.MjModel, n_substeps: int, backend: str = "jax",
                  naconmax_per_env: int | None = None, njmax: int | None = None,
-                 warp_worlds: int = 1024):
+                 warp_worlds: int = 1024, mujoco_threads: int = 0):
         if backend not in BACKENDS:
             raise ValueError(f"backend={backend!r} is not supported; choose one of {BACKENDS}")
+        if backend == "mujoco" and not self.supports_native:
+            raise ValueError(f"backend='mujoco' is not implemented for {type(self).__name__}; "
+                             "use 'jax' or 'warp'")
         if n_substeps < 1:
             raise ValueError(f"n_substeps must be >= 1, got {n_substeps}")
         self.mj_model = mj_model
@@ -90,7 +108,13 @@ class MjxEnv(Env):
             raise ValueError(f"warp_worlds must be >= 1, got {warp_worlds}")
         self.warp_worlds = int(warp_worlds)
         # On this process's first device: with several hosts, jax.devices()[0] may belong to another.
-        self.mjx_model = mjx.put_model(mj_model, impl=backend, device=jax.local_devices()[0])
+        impl = "jax" if backend == "mujoco" else backend   # mujoco: kinematics at reset only
+        self.mjx_model = mjx.put_model(mj_model, impl=impl, device=jax.local_devices()[0])
+        self.native = None
+        if backend == "mujoco":
+            from walkerjax.envs.native import NativePhysics
+            self.native = NativePhysics(mj_model, self.mjx_model, self.n_substeps,
+                                        self.derived_fields, mujoco_threads)
         if backend == "warp":
             # Warp's printf on solver-iteration overflow is noise for our deliberately few iterations.
             self.mjx_model = self.mjx_model.tree_replace({"opt._impl.warn_overflow": 0})
@@ -98,7 +122,11 @@ class MjxEnv(Env):
     # --- physics -----------------------------------------------------------------------------
     def make_data(self, qpos: jax.Array, qvel: jax.Array, forward: bool = True) -> Any:
         """Fresh MJX data at (qpos, qvel); with ``forward`` its derived quantities are computed
-        (``mjx.forward``), else they are left for the next ``mjx.step`` to compute."""
+        (``mjx.forward``), else they are left for the next ``mjx.step`` to compute. Native
+        backend: a :class:`~walkerjax.envs.native.PhysicsState` whose ``derived_fields`` come
+        from ``mjx.kinematics``."""
+        if self.native is not None:
+            return self.native.make_data(qpos, qvel, forward)
         if self.backend == "warp":
             kw = {}
             if self._naconmax_per_env is not None:
@@ -118,8 +146,14 @@ class MjxEnv(Env):
 
         ``on_substep(data, carry) -> carry`` is evaluated after every physics step (e.g. to track
         an event-driven controller's state). ``model`` replaces the env's MJX model for this step
-        (per-env, per-step model values such as motor torque caps).
+        (per-env, per-step model values such as motor torque caps; not on the native backend).
+        Native backend: one batched host callback for all substeps (see
+        :mod:`walkerjax.envs.native`); ``on_substep`` then runs over the recorded substeps.
         """
+        if self.native is not None:
+            if model is not None:
+                raise NotImplementedError("backend='mujoco' does not take per-step models yet")
+            return self.native.step(data, ctrl, on_substep, carry)
         model = self.mjx_model if model is None else model
         data = data.replace(ctrl=ctrl)
 
@@ -136,3 +170,8 @@ class MjxEnv(Env):
     @property
     def dt(self) -> float:
         return float(self.mj_model.opt.timestep) * self.n_substeps
+
+    @property
+    def mujoco_threads(self) -> int | None:
+        """Threads of the native backend's pool (None on the MJX backends)."""
+        return None if self.native is None else self.native.threads

@@ -67,11 +67,14 @@ def load_model() -> mujoco.MjModel:
 class Go1(MjxEnv):
     """Go1 forward-speed task with an optional trot-prior residual; see the module docstring."""
 
+    derived_fields = ("geom_xpos",)   # foot heights and contacts (diagnostics, evaluation)
+    supports_native = True
+
     def __init__(self, ctrl_hz: int = 20, use_prior: bool = True, residual_scale: float = 0.2,
                  prior_frequency: float = 1.0, target_speed: float = 0.4, phase_obs: bool = False,
                  reset_noise: float = 0.05, min_base_height: float = 0.10, backend: str = "jax",
                  warp_worlds: int = 1024,
-                 prior_thigh_phase: float = math.pi / 2):
+                 prior_thigh_phase: float = math.pi / 2, mujoco_threads: int = 0):
         if (isinstance(ctrl_hz, bool) or not float(ctrl_hz).is_integer()
                 or not 1 <= ctrl_hz <= PHYSICS_HZ or PHYSICS_HZ % int(ctrl_hz)):
             raise ValueError(f"ctrl_hz={ctrl_hz!r} must be an integer that divides the {PHYSICS_HZ} Hz "
@@ -91,7 +94,8 @@ class Go1(MjxEnv):
         # Constraint rows bound for Warp: 4 feet x 4 pyramidal rows + frictionloss + joint limits.
         njmax = 4 * 4 + int((model.dof_frictionloss > 0).sum()) + int(model.jnt_limited.sum())
         super().__init__(model, n_substeps=PHYSICS_HZ // ctrl_hz, backend=backend,
-                         naconmax_per_env=4, njmax=njmax, warp_worlds=warp_worlds)
+                         naconmax_per_env=4, njmax=njmax, warp_worlds=warp_worlds,
+                         mujoco_threads=mujoco_threads)
         self.use_prior = bool(use_prior)
         self.residual_scale = float(residual_scale)
         self.prior_frequency = float(prior_frequency)

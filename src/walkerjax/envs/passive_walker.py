@@ -50,10 +50,14 @@ def load_model(ramp_angle: float = 0.2, iterations: int = 4, ls_iterations: int 
 class PassiveWalker(MjxEnv):
     """Planar compass-gait walker; see the module docstring for the model and the task."""
 
+    derived_fields = ("xpos",)   # foot heights, for the FSM expert and the evaluation
+    supports_native = True
+
     def __init__(self, ctrl_hz: int = 200, reward_scale: float = 1.0, alive_bonus: float = 0.0,
                  ramp_angle: float = 0.2, reset_noise: float = 0.02, min_torso_height: float = 0.9,
                  max_pitch: float = 0.8, iterations: int = 4, ls_iterations: int = 8,
-                 backend: str = "jax", warp_worlds: int = 1024, expert: fsm.FsmParams = fsm.FsmParams()):
+                 backend: str = "jax", warp_worlds: int = 1024, expert: fsm.FsmParams = fsm.FsmParams(),
+                 mujoco_threads: int = 0):
         if not 50 <= ctrl_hz <= PHYSICS_HZ:
             raise ValueError(f"ctrl_hz={ctrl_hz} is out of range: use 50..{PHYSICS_HZ} Hz")
         substeps = PHYSICS_HZ / ctrl_hz
@@ -68,7 +72,8 @@ class PassiveWalker(MjxEnv):
             raise ValueError("iterations and ls_iterations must be >= 1")
         model = load_model(ramp_angle, iterations, ls_iterations)
         super().__init__(model, n_substeps=round(substeps), backend=backend,
-                         naconmax_per_env=4, njmax=16, warp_worlds=warp_worlds)
+                         naconmax_per_env=4, njmax=16, warp_worlds=warp_worlds,
+                         mujoco_threads=mujoco_threads)
         self.reward_scale = reward_scale
         self.alive_bonus = alive_bonus
         self.reset_noise = reset_noise

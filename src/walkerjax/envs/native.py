@@ -1,0 +1,254 @@
+"""``backend="mujoco"``: native C MuJoCo for the physics, called from the compiled program.
+
+The env code above the physics (observations, rewards, terminations, resets, experts) is the same
+for every backend: it reads a small physics-state interface from ``State.pipeline_state``:
+
+* the state: ``qpos``, ``qvel``, ``act``, ``time``, ``ctrl`` (and ``qacc_warmstart``, the
+  solver's warm start, which MuJoCo carries from step to step);
+* the derived quantities an env declares in ``MjxEnv.derived_fields`` (e.g. ``"xpos"``,
+  ``"geom_xpos"``), as MJX leaves them after ``mjx.step``: computed by the forward pass at the
+  start of the last physics step (before its integration);
+* ``replace(**fields)`` and ``where(done, other)`` (``other`` where ``done``), as ``mjx.Data``.
+
+The MJX backends fill it with ``mjx.Data``; this backend with :class:`PhysicsState`, a pytree of
+exactly those arrays. Reading another field raises ``AttributeError`` naming the fields there are.
+
+One physics step of a control step is one :func:`jax.pure_callback` for the whole batch: under
+``vmap`` (envs, and a sweep's jobs x envs) the callback is batched with
+``vmap_method="broadcast_all"``, so it receives ``(..., nq)`` arrays whose leading axes it
+flattens into one batch. The host side writes that state into the rows of a
+``mujoco.batch.Batch`` (non-persistent: no MjData survives between calls, only the rows, which
+are overwritten from the program's arrays at every call), steps ``n_substeps`` physics steps on
+MuJoCo's thread pool, and returns the new state. The program's arrays are therefore the source
+of truth: the callback is a pure function of its inputs, deterministic for any thread count
+(every simulation runs on one thread from its own row). The state crosses the boundary in the
+program's float dtype (float32 by default), so it is rounded to float32 once per control step
+(MJX rounds every operation); MuJoCo integrates in float64 within the control step.
+
+Per-substep hooks (``on_substep``, e.g. the passive walker's FSM expert, which must see every
+physics step's foot heights): the host then records ``qpos``, ``qvel`` (``act``) and the derived
+fields after every substep (``Batch.rollout``) and the hook runs in JAX over the recorded
+substeps after the callback returns. That is exact because the control is held across the
+substeps, so nothing the hook computes can act back on the physics within the control step. It
+costs the recording ((n_substeps - 1) more copies of those fields) and a short ``lax.scan``.
+
+Reset: ``make_data(qpos, qvel)`` computes the declared derived fields with ``mjx.kinematics``
+(pure JAX, no callback): the auto-reset wrapper builds a fresh reset state at every control step,
+and this keeps that to one callback per control step. Only the kinematics the env reads survive
+XLA's dead-code elimination (go1 reads none at reset).
+
+Threads: ``threads=0`` uses every CPU this process may run on (``os.sched_getaffinity``).
+:func:`threads_in_use` lists the thread counts of the native envs built in this process; it is
+recorded in ``run_info.json``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import threading
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+STATE_FIELDS = ("qpos", "qvel", "act", "time", "ctrl", "qacc_warmstart")
+DERIVED_FIELDS = ("xpos", "xquat", "geom_xpos", "site_xpos")   # what make_data can fill by kinematics
+_THREADS_IN_USE: set[int] = set()
+
+
+def available_cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:   # not Linux
+        return os.cpu_count() or 1
+
+
+def cpu_name() -> str:
+    """The CPU model (from /proc/cpuinfo), else ``platform.processor()``."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    import platform
+    return platform.processor() or "unknown"
+
+
+def resolve_threads(threads: int) -> int:
+    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 0:
+        raise ValueError(f"mujoco_threads must be an integer >= 0 (0: all CPUs), got {threads!r}")
+    return threads or available_cpus()
+
+
+def threads_in_use() -> list[int]:
+    """Thread counts of the native-MuJoCo physics built in this process (empty: none)."""
+    return sorted(_THREADS_IN_USE)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class PhysicsState:
+    """The physics state of one env (or a batch, with leading axes) under ``backend="mujoco"``.
+
+    ``derived`` maps the env's declared derived fields to arrays; they read as attributes
+    (``state.xpos``) like the state fields."""
+
+    qpos: jax.Array
+    qvel: jax.Array
+    act: jax.Array
+    time: jax.Array
+    ctrl: jax.Array
+    qacc_warmstart: jax.Array
+    derived: dict = dataclasses.field(default_factory=dict)
+
+    def __getattr__(self, name):   # only reached when normal attribute lookup fails
+        derived = self.__dict__.get("derived", {})
+        if name in derived:
+            return derived[name]
+        raise AttributeError(
+            f"{name!r} is not part of the native-MuJoCo physics state; it has "
+            f"{', '.join(STATE_FIELDS + tuple(derived))} (an env lists the derived fields it "
+            f"reads in MjxEnv.derived_fields)")
+
+    def replace(self, **changes) -> "PhysicsState":
+        derived = dict(self.derived)
+        own = {}
+        for k, v in changes.items():
+            if k in STATE_FIELDS or k == "derived":
+                own[k] = v
+            elif k in derived:
+                derived[k] = v
+            else:
+                raise AttributeError(f"cannot replace {k!r}: not a field of the physics state")
+        return dataclasses.replace(self, **{"derived": derived, **own})
+
+    def where(self, done: jax.Array, other: "PhysicsState") -> "PhysicsState":
+        """``other`` where ``done`` (a scalar inside vmap), else ``self`` (as ``mjx.Data.where``)."""
+        return jax.tree.map(lambda x, y: jnp.where(done, x, y), other, self)
+
+
+class NativePhysics:
+    """Host side and JAX side of the native physics for one model (see the module docstring)."""
+
+    def __init__(self, mj_model: mujoco.MjModel, mjx_model: Any, n_substeps: int,
+                 derived_fields: tuple[str, ...], threads: int = 0):
+        unknown = sorted(set(derived_fields) - set(DERIVED_FIELDS))
+        if unknown:
+            raise ValueError(f"derived fields {unknown} are not supported by backend='mujoco'; "
+                             f"supported: {DERIVED_FIELDS}")
+        m = mj_model
+        # Everything the step depends on must travel with the program's state: refuse models
+        # whose full physics state holds more than time, qpos, qvel and act (mocap bodies,
+        # userdata, plugin state, actuator history).
+        extra = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS) - (1 + m.nq + m.nv + m.na)
+        if extra:
+            raise ValueError(f"backend='mujoco' carries time, qpos, qvel and act only; this model's "
+                             f"physics state has {extra} more numbers (mocap, userdata, plugins, "
+                             "history)")
+        self.mj_model = m
+        self.mjx_model = mjx_model
+        self.n_substeps = int(n_substeps)
+        self.derived_fields = tuple(derived_fields)
+        self.threads = resolve_threads(threads)
+        _THREADS_IN_USE.add(self.threads)
+        self._batches: dict[int, tuple] = {}
+        self._lock = threading.Lock()
+        d = mujoco.MjData(m)
+        self._derived_shapes = {f: getattr(d, f).shape for f in self.derived_fields}
+        self._state_shapes = {"qpos": (m.nq,), "qvel": (m.nv,), "act": (m.na,), "time": (),
+                              "ctrl": (m.nu,), "qacc_warmstart": (m.nv,)}
+
+    # --- JAX side ------------------------------------------------------------------------------
+    def make_data(self, qpos: jax.Array, qvel: jax.Array, forward: bool = True) -> PhysicsState:
+        m = self.mj_model
+        dtype = jnp.result_type(float)
+        qpos, qvel = jnp.asarray(qpos, dtype), jnp.asarray(qvel, dtype)
+        derived = {}
+        if self.derived_fields:
+            if forward:
+                d = mjx.kinematics(self.mjx_model, mjx.make_data(self.mjx_model).replace(qpos=qpos))
+                derived = {f: getattr(d, f).astype(dtype) for f in self.derived_fields}
+            else:
+                derived = {f: jnp.zeros(s, dtype) for f, s in self._derived_shapes.items()}
+        return PhysicsState(qpos=qpos, qvel=qvel, act=jnp.zeros(m.na, dtype),
+                            time=jnp.zeros((), dtype), ctrl=jnp.zeros(m.nu, dtype),
+                            qacc_warmstart=jnp.zeros(m.nv, dtype), derived=derived)
+
+    def step(self, data: PhysicsState, ctrl: jax.Array,
+             on_substep: Callable[[Any, Any], Any] | None = None, carry: Any = None):
+        """``n_substeps`` physics steps with ``ctrl`` held: one callback (batched under vmap)."""
+        record = on_substep is not None
+        dtype = data.qpos.dtype
+        ctrl = jnp.asarray(ctrl, dtype)
+        S = self.n_substeps
+        shapes = dict(self._state_shapes)
+        shapes.pop("ctrl")
+        out_shapes = {k: jax.ShapeDtypeStruct(s, dtype) for k, s in shapes.items()}
+        out_shapes.update({f: jax.ShapeDtypeStruct(s, dtype) for f, s in self._derived_shapes.items()})
+        if record:
+            for f in ("qpos", "qvel", "act", *self.derived_fields):
+                shape = self._state_shapes.get(f) or self._derived_shapes[f]
+                out_shapes["sub_" + f] = jax.ShapeDtypeStruct((S, *shape), dtype)
+        args = (data.qpos, data.qvel, data.act, data.time, data.qacc_warmstart, ctrl)
+        out = jax.pure_callback(lambda *a: self._host_step(record, *a), out_shapes, *args,
+                                vmap_method="broadcast_all")
+        new = PhysicsState(qpos=out["qpos"], qvel=out["qvel"], act=out["act"], time=out["time"],
+                           ctrl=ctrl, qacc_warmstart=out["qacc_warmstart"],
+                           derived={f: out[f] for f in self.derived_fields})
+        if record:
+            dt = jnp.asarray(self.mj_model.opt.timestep, dtype)
+
+            def body(c, k):
+                view = new.replace(qpos=out["sub_qpos"][k], qvel=out["sub_qvel"][k],
+                                   act=out["sub_act"][k], time=data.time + (k + 1) * dt,
+                                   derived={f: out["sub_" + f][k] for f in self.derived_fields})
+                return on_substep(view, c), None
+
+            carry, _ = jax.lax.scan(body, carry, jnp.arange(S))
+        return new, carry
+
+    # --- host side -----------------------------------------------------------------------------
+    def _batch(self, n: int):
+        entry = self._batches.get(n)
+        if entry is None:
+            import mujoco.batch as mjbatch
+            b = mjbatch.Batch(self.mj_model, n, nthread=self.threads)
+            views = {f: b.bind(f) for f in ("qpos", "qvel", "act", "time", "ctrl",
+                                            "qacc_warmstart", *self.derived_fields)}
+            entry = self._batches[n] = (b, views)
+        return entry
+
+    def _host_step(self, record: bool, qpos, qvel, act, time, warmstart, ctrl):
+        m = self.mj_model
+        lead = np.shape(time)
+        n = math.prod(lead)
+        dtype = np.asarray(qpos).dtype
+        with self._lock:
+            b, v = self._batch(n)
+            v["qpos"][:] = np.reshape(qpos, (n, m.nq))
+            v["qvel"][:] = np.reshape(qvel, (n, m.nv))
+            if m.na:
+                v["act"][:] = np.reshape(act, (n, m.na))
+            v["time"][:] = np.reshape(time, (n,))
+            v["qacc_warmstart"][:] = np.reshape(warmstart, (n, m.nv))
+            v["ctrl"][:] = np.reshape(ctrl, (n, m.nu))
+            out = {}
+            if record:
+                fields = ("qpos", "qvel", *(("act",) if m.na else ()), *self.derived_fields)
+                rec = b.rollout(self.n_substeps, record=fields)
+                for f in fields:
+                    out["sub_" + f] = rec[f]
+                if not m.na:
+                    out["sub_act"] = np.zeros((n, self.n_substeps, 0))
+            else:
+                b.step(nstep=self.n_substeps)
+            for f in ("qpos", "qvel", "act", "time", "qacc_warmstart", *self.derived_fields):
+                out[f] = v[f]
+            return {k: np.array(a, dtype).reshape(lead + a.shape[1:]) for k, a in out.items()}

@@ -1,0 +1,274 @@
+"""Tests for ``backend="mujoco"`` (native C MuJoCo through one batched host callback per step).
+
+References are independent of the code under test: the MJX JAX backend driven by the same
+controls (the tolerances of ``tests/test_passive_walker.py``'s native-vs-MJX test for the walker),
+plain ``mujoco.mj_step`` on one persistent float64 ``MjData`` (which the backend must match up to
+the float32 rounding of the carried state), repeated runs, single-env runs against batched and
+sweep-style (jobs x envs) vmapped runs, and a host-side count of the callbacks.
+"""
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+import walkerjax as wj
+from walkerjax.envs import make_env
+from walkerjax.envs.native import PhysicsState, threads_in_use
+
+WALK_STEPS = 400            # 2 s of the passive walker at 200 Hz
+GO1_STEPS = 30              # 1.5 s of go1 at 20 Hz (MJX and native part at a foot impact near 1.75 s)
+KEY = jax.random.PRNGKey(3)
+
+
+def _programs(env):
+    raw = env.unwrapped
+
+    def record(s, a):
+        d = s.pipeline_state
+        out = {"action": a, "qpos": d.qpos, "qvel": d.qvel, "obs": s.obs, "reward": s.reward,
+               "heights": raw.foot_heights(d)}
+        if "fsm" in s.info:
+            out["fsm"] = s.info["fsm"]
+        return out
+
+    @jax.jit
+    def closed_loop(key):
+        s = env.reset(key)
+
+        def body(s, _):
+            a = raw.expert_action(s)
+            s = env.step(s, a)
+            return s, record(s, a)
+        return s.pipeline_state, jax.lax.scan(body, s, None, length=WALK_STEPS)[1]
+
+    @jax.jit
+    def replay(key, actions):
+        s = env.reset(key)
+
+        def body(s, a):
+            s = env.step(s, a)
+            return s, record(s, a)
+        return s.pipeline_state, jax.lax.scan(body, s, actions)[1]
+
+    return closed_loop, replay
+
+
+def _mj_step_reference(env, d0, ctrls):
+    """Per-control-step qpos/qvel of plain mj_step on one float64 MjData from (qpos, qvel)."""
+    m, n = env.mj_model, env.unwrapped.n_substeps
+    d = mujoco.MjData(m)
+    d.qpos[:], d.qvel[:] = np.asarray(d0.qpos, np.float64), np.asarray(d0.qvel, np.float64)
+    mujoco.mj_forward(m, d)
+    qpos, qvel = [], []
+    for c in ctrls:
+        d.ctrl[:] = c
+        for _ in range(n):
+            mujoco.mj_step(m, d)
+        qpos.append(d.qpos.copy())
+        qvel.append(d.qvel.copy())
+    return np.asarray(qpos), np.asarray(qvel)
+
+
+def _np(tree):
+    return jax.tree.map(np.asarray, tree)
+
+
+# --- passive walker: same controls as MJX -----------------------------------------------------------
+@pytest.fixture(scope="module")
+def walker():
+    mjx_env = make_env("passive_walker", auto_reset=False)
+    nat_env = make_env("passive_walker", backend="mujoco", auto_reset=False, mujoco_threads=2)
+    mjx_d0, mjx = _np(_programs(mjx_env)[0](KEY))               # the FSM expert, closed loop in MJX
+    nat_d0, nat = _np(_programs(nat_env)[1](KEY, mjx["action"]))  # its actions, replayed natively
+    raw = nat_env.unwrapped
+    ctrls = np.asarray(jax.vmap(raw.action_to_ctrl)(mjx["action"]), np.float64)
+    ref = _mj_step_reference(nat_env, nat_d0, ctrls)
+    return {"mjx_d0": mjx_d0, "mjx": mjx, "nat_d0": nat_d0, "nat": nat, "ref": ref,
+            "env": nat_env}
+
+
+def test_walker_native_tracks_mjx_jax(walker):
+    mjx, nat = walker["mjx"], walker["nat"]
+    np.testing.assert_array_equal(walker["nat_d0"].qpos, walker["mjx_d0"].qpos)   # same reset
+    assert mjx["qpos"][-1, 0] - walker["mjx_d0"].qpos[0] > 2.0    # a real walk, no fall
+    dq = np.abs(nat["qpos"] - mjx["qpos"])
+    dv = np.abs(nat["qvel"] - mjx["qvel"])
+    print(f"\nnative backend vs MJX-JAX: max |dqpos| 0.25 s {dq[:50].max():.2e}, 1 s "
+          f"{dq[:200].max():.2e}, 2 s {dq.max():.2e}; max |dqvel| 1 s {dv[:200].max():.2e}, "
+          f"2 s {dv.max():.2e}")
+    # tests/test_passive_walker.py's tolerances for MJX vs native mj_step (measured here: 2.7e-7,
+    # 1.5e-4, 1.6e-3; qvel 6.3e-4 and 6.0e-3, the same as MJX vs plain mj_step)
+    assert dq[:50].max() < 1e-5
+    assert dq[:200].max() < 1e-3
+    assert dq.max() < 5e-3
+    assert dv[:200].max() < 5e-3
+    assert dv.max() < 0.05
+    # the FSM the env tracks at every physics substep sees the same switches; obs agree likewise
+    np.testing.assert_array_equal(nat["fsm"], mjx["fsm"])
+    np.testing.assert_allclose(nat["obs"][:50], mjx["obs"][:50], atol=1e-4)
+    np.testing.assert_allclose(nat["heights"], mjx["heights"], atol=5e-3)
+    np.testing.assert_allclose(nat["reward"], mjx["reward"], atol=5e-4)
+
+
+def test_walker_native_matches_plain_mj_step(walker):
+    """The backend is MuJoCo itself: only the float32 carried between control steps differs."""
+    nat, (qpos, qvel) = walker["nat"], walker["ref"]
+    dq, dv = np.abs(nat["qpos"] - qpos).max(), np.abs(nat["qvel"] - qvel).max()
+    print(f"\nnative backend vs float64 mj_step over 2 s: |dqpos| {dq:.2e}, |dqvel| {dv:.2e}")
+    assert dq < 1e-5 and dv < 1e-4        # measured 1.1e-6 (MJX: 1.6e-3)
+
+
+# --- go1 ----------------------------------------------------------------------------------------------
+def test_go1_native_tracks_mjx_jax_and_mj_step():
+    mjx_env = make_env("go1", use_prior=False, auto_reset=False)
+    nat_env = make_env("go1", use_prior=False, backend="mujoco", auto_reset=False)
+    raw = mjx_env.unwrapped
+
+    def program(env):
+        @jax.jit
+        def run(key):
+            s = env.reset(key)
+
+            def body(s, _):
+                a = env.unwrapped.prior_action(s)     # the trot prior, open loop
+                ctrl = env.unwrapped.action_to_ctrl(a, env.unwrapped.time_of(s.info["ctrl_step"]))
+                s = env.step(s, a)
+                d = s.pipeline_state
+                return s, {"qpos": d.qpos, "qvel": d.qvel, "ctrl": ctrl,
+                           "contacts": env.unwrapped.foot_contacts(d)}
+            return s.pipeline_state, jax.lax.scan(body, s, None, length=GO1_STEPS)[1]
+        return run
+
+    mjx_d0, mjx = _np(program(mjx_env)(KEY))
+    nat_d0, nat = _np(program(nat_env)(KEY))
+    np.testing.assert_array_equal(nat_d0.qpos, mjx_d0.qpos)
+    np.testing.assert_array_equal(nat_d0.qvel, mjx_d0.qvel)
+    np.testing.assert_array_equal(nat["ctrl"], mjx["ctrl"])          # open loop: same controls
+    dq, dv = np.abs(nat["qpos"] - mjx["qpos"]).max(), np.abs(nat["qvel"] - mjx["qvel"]).max()
+    qpos, qvel = _mj_step_reference(nat_env, nat_d0, nat["ctrl"].astype(np.float64))
+    rq, rv = np.abs(nat["qpos"] - qpos).max(), np.abs(nat["qvel"] - qvel).max()
+    print(f"\ngo1 over 1.5 s: native backend vs MJX-JAX |dqpos| {dq:.2e} |dqvel| {dv:.2e}; "
+          f"vs float64 mj_step {rq:.2e} / {rv:.2e}")
+    # measured 1.3e-4 / 1.1e-2 (MJX vs plain mj_step alike) and 3e-7 / 2e-5 against mj_step
+    assert dq < 1e-3 and dv < 0.05
+    assert rq < 1e-5 and rv < 1e-3
+    assert nat["contacts"].sum() > 0 and 0 < raw.n_substeps
+
+
+# --- batching, determinism, threads ----------------------------------------------------------------------
+_ROLLOUTS = {}
+
+
+def _random_rollout(env, keys, steps, batch_axes):
+    """Auto-reset envs under random actions; ``batch_axes`` 0 (one env), 1 (envs) or 2 (jobs x
+    envs). Compiled once per (env, steps, batch_axes)."""
+    fn = _ROLLOUTS.get((id(env), steps, batch_axes))
+    if fn is None:
+        def one(key):
+            k_reset, k_act = jax.random.split(key)
+            s = env.reset(k_reset)
+
+            def body(s, k):
+                a = jax.random.uniform(k, (env.action_size,), minval=-1, maxval=1)
+                s = env.step(s, a)
+                return s, (s.pipeline_state.qpos, s.done, s.reward)
+            return jax.lax.scan(body, s, jax.random.split(k_act, steps))[1]
+        fn = one
+        for _ in range(batch_axes):
+            fn = jax.vmap(fn)
+        fn = _ROLLOUTS[(id(env), steps, batch_axes)] = jax.jit(fn)
+    return _np(fn(keys))
+
+
+def _count_callbacks(env):
+    native = env.unwrapped.native
+    inner, sizes = native._host_step, []
+
+    def counted(*a):
+        sizes.append(int(np.prod(np.shape(a[4]))))   # the batch of one call: time's shape
+        return inner(*a)
+    native._host_step = counted
+    return sizes
+
+
+def test_batched_sweep_style_and_deterministic():
+    envs = {t: make_env("passive_walker", backend="mujoco", episode_seconds=0.1, mujoco_threads=t)
+            for t in (1, 2)}
+    steps = 30                      # 1.5 episodes: every env auto-resets once
+    keys = jax.random.split(jax.random.PRNGKey(7), 6)
+    sizes = _count_callbacks(envs[2])
+    flat = _random_rollout(envs[2], keys, steps, 1)
+    assert sizes == [6] * steps     # one callback per control step, all envs in it
+    assert flat[1][:, 19].all() and not flat[1][:, 18].any()   # truncation at 20 steps, then auto-reset
+    again = _random_rollout(envs[2], keys, steps, 1)
+    one_thread = _random_rollout(envs[1], keys, steps, 1)
+    for a, b, c in zip(flat, again, one_thread):          # deterministic, at any thread count
+        np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(a, c)
+    # a sweep's jobs x envs: one callback per step with the 2 x 3 envs flattened, same numbers
+    sizes.clear()
+    nested = _random_rollout(envs[2], keys.reshape(2, 3, -1), steps, 2)
+    assert sizes == [6] * steps
+    for a, b in zip(flat, nested):
+        np.testing.assert_array_equal(a, b.reshape(a.shape))
+    # an env alone (no vmap) gives its batched trajectory: rows are not mixed up
+    alone = _random_rollout(envs[2], keys[4], steps, 0)
+    for a, b in zip(flat, alone):
+        np.testing.assert_array_equal(a[4], b)
+    assert threads_in_use() and set(threads_in_use()) >= {1, 2}
+
+
+def test_sweep_and_run_info_record_threads(tmp_path):
+    from walkerjax.reporting import run_info
+    from walkerjax.sweep import sweep
+    cfg = wj.TrainConfig(env="passive_walker", backend="mujoco", env_overrides={"mujoco_threads": 2},
+                         total_steps=512, num_envs=8, rollout_length=8, epochs=1, minibatches=2,
+                         segments=1, episode_seconds=0.1)
+    res = sweep(cfg, {"seed": [0, 1]}, progress=False)
+    r0, r1 = (m["rollout_reward"] for m in res.metrics)
+    assert np.all(np.isfinite(r0)) and not np.allclose(r0, r1)    # seeds differ
+    assert [row["env_steps"] for row in res.rows] == [512, 512]
+    info = run_info()
+    assert 2 in info["mujoco_threads"] and info["cpu_count"] >= 1
+    assert isinstance(info["cpu"], str)
+
+
+def test_evaluation_rollout_on_native_backend():
+    from walkerjax.evaluation import rollout
+    env = make_env("passive_walker", backend="mujoco", auto_reset=False, episode_seconds=0.25)
+    traj = rollout(env, env.unwrapped.expert_action, jax.random.PRNGKey(0), num_envs=3,
+                   record_qpos=True)
+    assert traj["qpos"].shape == (50, 3, 6) and traj["foot_contact"].shape == (50, 3, 2)
+    assert traj["alive"].all() and traj["foot_contact"].any()
+    assert np.all(traj["x_position"][-1] > traj["x0"] + 0.01)    # the expert walks forward
+
+
+# --- interface and errors ----------------------------------------------------------------------------------
+def test_physics_state_interface_and_errors():
+    env = make_env("go1", backend="mujoco", auto_reset=False)
+    s = jax.jit(env.reset)(KEY)
+    d = s.pipeline_state
+    assert isinstance(d, PhysicsState)
+    assert d.qpos.shape == (19,) and d.qvel.shape == (18,) and d.act.shape == (0,)
+    assert d.geom_xpos.shape == (env.mj_model.ngeom, 3) and d.time.shape == ()
+    # derived fields at reset are the model's kinematics (native mj_kinematics as reference)
+    m = env.mj_model
+    md = mujoco.MjData(m)
+    md.qpos[:] = np.asarray(d.qpos, np.float64)
+    mujoco.mj_kinematics(m, md)
+    np.testing.assert_allclose(d.geom_xpos, md.geom_xpos, atol=1e-5)
+    with pytest.raises(AttributeError, match="not part of the native-MuJoCo physics state.*geom_xpos"):
+        _ = d.xquat
+    moved = d.replace(qpos=d.qpos + 1.0)
+    np.testing.assert_allclose(moved.qpos, d.qpos + 1.0)
+    picked = moved.where(jnp.asarray(True), d)
+    np.testing.assert_array_equal(picked.qpos, d.qpos)
+    with pytest.raises(ValueError, match="not implemented for BipedalWalker"):
+        make_env("bipedal_walker", backend="mujoco")
+    with pytest.raises(ValueError, match="mujoco_threads must be an integer >= 0"):
+        make_env("passive_walker", backend="mujoco", mujoco_threads=-1)
+    with pytest.raises(NotImplementedError, match="per-step models"):
+        env.unwrapped.physics_step(d, jnp.zeros(12), model=env.unwrapped.mjx_model)
+    assert env.unwrapped.mujoco_threads >= 1 and make_env("go1").unwrapped.mujoco_threads is None
