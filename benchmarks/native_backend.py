@@ -135,6 +135,52 @@ def physics_rates(env_name: str, batch: int, steps: int, threads: int, repeats: 
     return out
 
 
+def costs(batch: int, steps: int, threads: int, repeats: int) -> list[dict]:
+    """The passive walker's physics step alone (no env logic), batched at ``batch``: with the FSM
+    hook (substeps recorded, FSM scanned in JAX) and without, and the callback's round trip with
+    the host doing no physics (returning saved outputs)."""
+    env = wj.make_env("passive_walker", backend="mujoco", mujoco_threads=threads)
+    raw = env.unwrapped
+    native = raw.native
+    keys = jax.random.split(jax.random.PRNGKey(0), batch)
+    s0 = jax.jit(jax.vmap(env.reset))(keys)
+    a = jax.vmap(raw.expert_action)(s0)
+    ctrl = jax.vmap(raw.action_to_ctrl)(a)
+
+    def loop(with_fsm):
+        def run(data, modes):
+            def body(c, _):
+                d, m = c
+                if with_fsm:
+                    d, m = jax.vmap(lambda d, c, m: raw.physics_step(d, c, raw._track, m))(d, ctrl, m)
+                else:
+                    d, _ = jax.vmap(lambda d, c: raw.physics_step(d, c))(d, ctrl)
+                return (d, m), None
+            return jax.lax.scan(body, (data, modes), None, length=steps)[0]
+        return run
+
+    out = []
+    inner = native._host_step
+    for name, with_fsm, dummy in (("physics_step with the FSM hook", True, False),
+                                  ("physics_step without a hook", False, False),
+                                  ("callback round trip, host returns saved outputs", False, True)):
+        if dummy:
+            saved = {}
+
+            def fake(record, *args):
+                if record not in saved:
+                    saved[record] = inner(record, *args)
+                return saved[record]
+            native._host_step = fake
+        _, _, med, _ = compile_and_time(loop(with_fsm), s0.pipeline_state, s0.info["fsm"],
+                                        repeats=repeats)
+        native._host_step = inner
+        row = {"what": name, "batch": batch, "threads": threads, "ms_per_control_step": 1e3 * med / steps}
+        out.append(row)
+        print(row, flush=True)
+    return out
+
+
 def train_rates(env_name: str, backend: str, threads: int, iterations: int) -> dict:
     import yaml
     from pathlib import Path
@@ -163,7 +209,8 @@ def train_rates(env_name: str, backend: str, threads: int, iterations: int) -> d
 
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--parts", nargs="+", default=["physics", "train"], choices=["physics", "train"])
+    p.add_argument("--parts", nargs="+", default=["physics", "costs", "train"],
+                   choices=["physics", "costs", "train"])
     p.add_argument("--envs", nargs="+", default=["passive_walker", "go1"])
     p.add_argument("--batches", type=int, nargs="+", default=[64, 256])
     p.add_argument("--steps", type=int, default=200, help="control steps per timed call (go1: /5)")
@@ -176,7 +223,7 @@ def main():
     cpu = cpu_name()
     print(f"CPU: {cpu}; {available_cpus()} CPUs available to this process; jax {jax.__version__} "
           f"on {jax.default_backend()}", flush=True)
-    physics, train = [], []
+    physics, train, cost = [], [], []
     if "physics" in args.parts:
         for env_name in args.envs:
             steps = args.steps if env_name == "passive_walker" else max(10, args.steps // 5)
@@ -206,6 +253,12 @@ def main():
                                    r.get("vs_mjx_jax", "-")])
         table("native backend in the loop: ratios", ["env", "batch", "threads", "x mujoco.rollout",
                                                      "x MJX-JAX"], ratio_rows)
+    if "costs" in args.parts:
+        for batch in args.batches:
+            cost += costs(batch, args.steps, threads[0], args.repeats)
+        table("passive walker physics step alone, and the callback's round trip (ms per control step)",
+              ["what", "batch", "threads", "ms/ctrl step"],
+              [[r["what"], r["batch"], r["threads"], r["ms_per_control_step"]] for r in cost])
     if "train" in args.parts:
         for env_name in args.envs:
             for backend in args.backends:
@@ -216,7 +269,8 @@ def main():
               [[r["env"], r["backend"], r["threads"] or "-", r["train_control_steps_per_s"],
                 r["compile_s"]] for r in train])
     write("native_backend", {"cpu": cpu, "cpus_available": available_cpus(),
-                             "physics": physics, "train": train, "args": vars(args)})
+                             "load_average": os.getloadavg(),
+                             "physics": physics, "costs": cost, "train": train, "args": vars(args)})
 
 
 if __name__ == "__main__":

@@ -186,9 +186,9 @@ def _count_callbacks(env):
     native = env.unwrapped.native
     inner, sizes = native._host_step, []
 
-    def counted(*a):
-        sizes.append(int(np.prod(np.shape(a[4]))))   # the batch of one call: time's shape
-        return inner(*a)
+    def counted(record, packed):
+        sizes.append(int(np.prod(np.shape(packed)[:-1])))   # the envs in this call
+        return inner(record, packed)
     native._host_step = counted
     return sizes
 

@@ -181,24 +181,38 @@ class NativePhysics:
                             time=jnp.zeros((), dtype), ctrl=jnp.zeros(m.nu, dtype),
                             qacc_warmstart=jnp.zeros(m.nv, dtype), derived=derived)
 
+    def _layout(self, record: bool) -> list[tuple[str, tuple[int, ...]]]:
+        """(name, per-env shape) of the packed callback output, in order."""
+        S = self.n_substeps
+        out = [(f, self._state_shapes[f]) for f in ("qpos", "qvel", "act", "time", "qacc_warmstart")]
+        out += [(f, self._derived_shapes[f]) for f in self.derived_fields]
+        if record:
+            out += [("sub_" + f, (S, *self._state_shapes[f])) for f in ("qpos", "qvel", "act")]
+            out += [("sub_" + f, (S, *self._derived_shapes[f])) for f in self.derived_fields]
+        return out
+
     def step(self, data: PhysicsState, ctrl: jax.Array,
              on_substep: Callable[[Any, Any], Any] | None = None, carry: Any = None):
-        """``n_substeps`` physics steps with ``ctrl`` held: one callback (batched under vmap)."""
+        """``n_substeps`` physics steps with ``ctrl`` held: one callback (batched under vmap).
+
+        The state goes in as one packed vector per env and comes back as one (a pure_callback
+        pays per operand: about 40 us each on a 2-core CPU, against 100 us for the call)."""
         record = on_substep is not None
         dtype = data.qpos.dtype
         ctrl = jnp.asarray(ctrl, dtype)
         S = self.n_substeps
-        shapes = dict(self._state_shapes)
-        shapes.pop("ctrl")
-        out_shapes = {k: jax.ShapeDtypeStruct(s, dtype) for k, s in shapes.items()}
-        out_shapes.update({f: jax.ShapeDtypeStruct(s, dtype) for f, s in self._derived_shapes.items()})
-        if record:
-            for f in ("qpos", "qvel", "act", *self.derived_fields):
-                shape = self._state_shapes.get(f) or self._derived_shapes[f]
-                out_shapes["sub_" + f] = jax.ShapeDtypeStruct((S, *shape), dtype)
-        args = (data.qpos, data.qvel, data.act, data.time, data.qacc_warmstart, ctrl)
-        out = jax.pure_callback(lambda *a: self._host_step(record, *a), out_shapes, *args,
-                                vmap_method="broadcast_all")
+        packed_in = jnp.concatenate([data.qpos, data.qvel, data.act, data.time[None],
+                                     data.qacc_warmstart, ctrl]).astype(dtype)
+        layout = self._layout(record)
+        size = sum(math.prod(shape) for _, shape in layout)
+        flat = jax.pure_callback(lambda x: self._host_step(record, x),
+                                 jax.ShapeDtypeStruct((size,), dtype), packed_in,
+                                 vmap_method="broadcast_all")
+        out, off = {}, 0
+        for name, shape in layout:
+            n = math.prod(shape)
+            out[name] = flat[off:off + n].reshape(shape)
+            off += n
         new = PhysicsState(qpos=out["qpos"], qvel=out["qvel"], act=out["act"], time=out["time"],
                            ctrl=ctrl, qacc_warmstart=out["qacc_warmstart"],
                            derived={f: out[f] for f in self.derived_fields})
@@ -225,30 +239,34 @@ class NativePhysics:
             entry = self._batches[n] = (b, views)
         return entry
 
-    def _host_step(self, record: bool, qpos, qvel, act, time, warmstart, ctrl):
+    def _host_step(self, record: bool, packed):
+        """Host side of :meth:`step`: ``packed`` is (..., nq + nv + na + 1 + nv + nu)."""
         m = self.mj_model
-        lead = np.shape(time)
+        packed = np.asarray(packed)
+        lead = packed.shape[:-1]
         n = math.prod(lead)
-        dtype = np.asarray(qpos).dtype
+        x = packed.reshape(n, -1)
+        layout = self._layout(record)
+        out = np.empty((n, sum(math.prod(shape) for _, shape in layout)), packed.dtype)
         with self._lock:
             b, v = self._batch(n)
-            v["qpos"][:] = np.reshape(qpos, (n, m.nq))
-            v["qvel"][:] = np.reshape(qvel, (n, m.nv))
-            if m.na:
-                v["act"][:] = np.reshape(act, (n, m.na))
-            v["time"][:] = np.reshape(time, (n,))
-            v["qacc_warmstart"][:] = np.reshape(warmstart, (n, m.nv))
-            v["ctrl"][:] = np.reshape(ctrl, (n, m.nu))
-            out = {}
+            off = 0
+            for f, k in (("qpos", m.nq), ("qvel", m.nv), ("act", m.na), ("time", 1),
+                         ("qacc_warmstart", m.nv), ("ctrl", m.nu)):
+                if k:
+                    v[f][:] = x[:, off:off + k].reshape(v[f].shape)
+                off += k
+            rec = {}
             if record:
                 fields = ("qpos", "qvel", *(("act",) if m.na else ()), *self.derived_fields)
                 rec = b.rollout(self.n_substeps, record=fields)
-                for f in fields:
-                    out["sub_" + f] = rec[f]
-                if not m.na:
-                    out["sub_act"] = np.zeros((n, self.n_substeps, 0))
             else:
                 b.step(nstep=self.n_substeps)
-            for f in ("qpos", "qvel", "act", "time", "qacc_warmstart", *self.derived_fields):
-                out[f] = v[f]
-            return {k: np.array(a, dtype).reshape(lead + a.shape[1:]) for k, a in out.items()}
+            off = 0
+            for name, shape in layout:
+                k = math.prod(shape)
+                if k:
+                    src = rec[name[4:]] if name.startswith("sub_") else v[name]
+                    out[:, off:off + k] = src.reshape(n, k)
+                off += k
+        return out.reshape(*lead, out.shape[-1])
