@@ -38,12 +38,16 @@ MOTOR_SPEED = (bw.SPEED_HIP, bw.SPEED_KNEE, bw.SPEED_HIP, bw.SPEED_KNEE)
 
 
 def heuristic_episode(env: gym.Env, seed: int) -> dict:
-    """One episode of Gymnasium's heuristic: return, length and how it ended."""
+    """One episode of Gymnasium's heuristic (a fresh controller): see :func:`episode`."""
+    return episode(env, seed, bw.BipedalWalkerHeuristics().step_heuristic)
+
+
+def episode(env: gym.Env, seed: int, act) -> dict:
+    """One episode of ``act(obs) -> action`` from ``reset(seed)``: return, length, how it ended."""
     obs, _ = env.reset(seed=seed)
-    h = bw.BipedalWalkerHeuristics()
     ret, length = 0.0, 0
     while True:
-        obs, reward, terminated, truncated, _ = env.step(h.step_heuristic(obs))
+        obs, reward, terminated, truncated, _ = env.step(act(obs))
         ret, length = ret + float(reward), length + 1
         if terminated or truncated:
             x = float(env.unwrapped.hull.position.x)

@@ -1,0 +1,68 @@
+"""A policy trained in walkerjax's BipedalWalker, run unchanged in Gymnasium's Box2D original.
+
+    python benchmarks/bipedal_sim2sim.py RUN_DIR [RUN_DIR ...] [--episodes 100]
+
+RUN_DIR is a ``walkerjax train`` run directory (or a ``normal_seed<S>/`` of
+``examples/bipedal_transfer.py``) of ``bipedal_walker`` or ``bipedal_walker_hardcore``. Its
+deterministic policy (observation normaliser included) acts on Gymnasium's observations for
+``--episodes`` episodes (reset seeds 0..N-1) and, side by side, on walkerjax's fresh courses.
+Prints the table and writes ``bipedal_sim2sim.json``: mean +- std of the return, finish and
+fall fractions in both engines. A policy that scores alike in both learned no artefact of the
+MuJoCo re-creation.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import gymnasium as gym
+import jax
+import numpy as np
+from common import table, write
+from gymnasium_bipedal_reference import MODES, episode
+
+from walkerjax import evaluation
+from walkerjax.train import load_run
+
+
+def box2d_stats(act, env_id: str, episodes: int) -> dict:
+    env = gym.make(env_id)
+    rows = [episode(env, seed, act) for seed in range(episodes)]
+    env.close()
+    ret = np.array([r["return"] for r in rows])
+    return {"episodes": episodes, "return_mean": float(ret.mean()), "return_std": float(ret.std()),
+            "finish_fraction": float(np.mean([r["finished"] for r in rows])),
+            "fall_fraction": float(np.mean([r["fell"] for r in rows])),
+            "length_mean": float(np.mean([r["length"] for r in rows])), "returns": ret.tolist()}
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("run_dirs", nargs="+")
+    p.add_argument("--episodes", type=int, default=100)
+    args = p.parse_args()
+    rows, results = [], {}
+    for run_dir in args.run_dirs:
+        program, params = load_run(run_dir)
+        env_name = program.config.env
+        mode = "hardcore" if "hardcore" in env_name else "normal"
+        step = jax.jit(lambda o: program.act(params["policy"], params["obs_stats"], o))
+        box2d = box2d_stats(lambda o: np.asarray(step(np.asarray(o, np.float32)), np.float64),
+                            MODES[mode], args.episodes)
+        summary, _ = evaluation.evaluate(env_name, program.policy_fn(params), episodes=args.episodes,
+                                         seed=1, episode_seconds=program.config.episode_seconds)
+        ours = {"episodes": args.episodes, "return_mean": summary["mean_return"],
+                "return_std": summary["std_return"], "finish_fraction": summary["finish_rate"],
+                "fall_fraction": summary["fall_rate"]}
+        results[str(run_dir)] = {"env": env_name, "box2d": box2d, "walkerjax": ours}
+        for who, d in (("walkerjax (MJX)", ours), ("Gymnasium (Box2D)", box2d)):
+            rows.append([Path(run_dir).name, mode, who, f"{d['return_mean']:.1f} ± {d['return_std']:.1f}",
+                         f"{d['finish_fraction']:.2f}", f"{d['fall_fraction']:.2f}"])
+    table(f"walkerjax-trained policies in both engines, {args.episodes} episodes each",
+          ["run", "mode", "engine", "return", "finish", "fall"], rows)
+    write("bipedal_sim2sim", results)
+
+
+if __name__ == "__main__":
+    main()
