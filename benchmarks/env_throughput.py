@@ -1,9 +1,12 @@
-"""Env throughput: MJX (jax / warp backends, solver settings) at several batch sizes, each env
-driven by its expert with auto-reset, vs native MuJoCo (mujoco.rollout, all CPU threads) for the
-passive walker on the same machine.
+"""Env throughput: MJX (jax / warp backends, solver settings) and the native-MuJoCo backend
+(``--backends mujoco``: C MuJoCo inside the compiled loop, all CPU threads) at several batch
+sizes, each env driven by its expert with auto-reset, vs native MuJoCo alone (mujoco.rollout, all
+CPU threads, from the model's default state with zero controls) for the passive walker on the same
+machine. ``benchmarks/native_backend.py`` compares the native backend in more detail.
 
     python benchmarks/env_throughput.py --envs passive_walker bipedal_walker_hardcore \
         --batches 256 4096 16384 --steps 200
+    python benchmarks/env_throughput.py --backends jax mujoco --solver 4/8     # CPU
 Prints a table and writes env_throughput.json (under $OUT or benchmarks/results/). Env steps are
 control steps (passive walker: 5 ms = 5 physics steps; BipedalWalker: 20 ms = 4 physics steps).
 """
@@ -85,8 +88,10 @@ def main():
                         print(f"{env_name} {backend} {solver} batch {batch}: "
                               f"{type(e).__name__}: {e}"[:300])
                         continue
-                    rows.append([env_name, f"mjx-{backend}", solver, batch, esps, psps, comp])
-                    results.append({"env": env_name, "engine": f"mjx-{backend}", "solver": solver,
+                    engine = (f"mujoco-in-loop ({os.cpu_count()} threads)" if backend == "mujoco"
+                              else f"mjx-{backend}")
+                    rows.append([env_name, engine, solver, batch, esps, psps, comp])
+                    results.append({"env": env_name, "engine": engine, "solver": solver,
                                     "batch": batch, "env_steps_per_s": esps,
                                     "physics_steps_per_s": psps, "compile_s": comp,
                                     "device": getattr(dev, "device_kind", dev.platform)})

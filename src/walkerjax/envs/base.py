@@ -110,9 +110,10 @@ class MjxEnv(Env):
         # On this process's first device: with several hosts, jax.devices()[0] may belong to another.
         impl = "jax" if backend == "mujoco" else backend   # mujoco: kinematics at reset only
         self.mjx_model = mjx.put_model(mj_model, impl=impl, device=jax.local_devices()[0])
+        from walkerjax.envs.native import NativePhysics, resolve_threads
+        resolve_threads(mujoco_threads)   # checked on every backend, used on "mujoco"
         self.native = None
         if backend == "mujoco":
-            from walkerjax.envs.native import NativePhysics
             self.native = NativePhysics(mj_model, self.mjx_model, self.n_substeps,
                                         self.derived_fields, mujoco_threads)
         if backend == "warp":

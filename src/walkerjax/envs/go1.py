@@ -35,6 +35,8 @@ x) velocity over the control step. Termination: base height ``qpos[2] < min_base
 Reset: home pose (trunk at z 0.30, feet about 1 cm above the floor, each leg (0, 0.9, -1.8)) plus
 U(+-``reset_noise``) on the joints and U(+-0.1) rad/s on the joint velocities.
 Metrics: ``x_position`` (base x), ``forward_velocity`` (vx), ``base_height``.
+Backends: MJX (``"jax"``, ``"warp"``) or native MuJoCo (``"mujoco"``, ``mujoco_threads`` CPU
+threads, 0: all); the env reads qpos, qvel and the foot geoms' positions (``geom_xpos``).
 """
 
 from __future__ import annotations

@@ -17,6 +17,11 @@ Action (3) in [-1, 1]: hip, left knee, right knee targets, scaled to the control
 Reward: ``reward_scale * dx`` (forward progress of the torso in the control step) + ``alive_bonus``.
 Reset: mid-stride (hip -0.5 rad) plus uniform joint noise of +-``reset_noise``.
 Termination: torso below ``min_torso_height`` or ``|pitch| > max_pitch``.
+
+Backends: MJX (``"jax"``, ``"warp"``) or native MuJoCo (``"mujoco"``, ``mujoco_threads`` CPU
+threads, 0: all). The env reads qpos, qvel and body positions (``xpos``, the feet's heights for the
+FSM expert, tracked after every physics substep; on the native backend from recorded substeps,
+see :mod:`walkerjax.envs.native`).
 """
 
 from __future__ import annotations
