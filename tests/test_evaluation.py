@@ -201,3 +201,18 @@ def test_moving_mean_matches_a_loop_and_skips_nan():
             ref.append(s.mean() if s.size else np.nan)
         np.testing.assert_allclose(moving_mean(x, w), ref, rtol=1e-12, atol=1e-12)
     assert np.isnan(moving_mean(x, 3)[11])
+
+
+def test_progress_eta_after_a_resume_uses_this_processes_rate(monkeypatch):
+    """Resumed at 600 of 1000 steps, 100 more in 10 s: 300 steps left at 10 steps/s is 30 s
+    (counting the 600 earlier steps as done in those 10 s would say 5 s)."""
+    import io
+    from walkerjax import reporting
+    clock = iter([0.0, 10.0])
+    monkeypatch.setattr(reporting.time, "perf_counter", lambda: next(clock))
+    out = io.StringIO()
+    p = reporting.ProgressPrinter(1000, stream=out, start_steps=600)
+    p.update({"env_steps": 700, "episode_return": 1.0, "episode_distance": 2.0,
+              "steps_per_second": 10.0, "job_returns": [1.0, -2.5]})
+    line = out.getvalue()
+    assert "ETA     30 s" in line and "700/1,000" in line and line.rstrip().endswith("by job: 1.0 -2.5")

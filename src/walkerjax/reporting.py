@@ -34,11 +34,13 @@ def run_info() -> dict:
 
 
 class ProgressPrinter:
-    """One line per segment: steps, return, distance, steps/s and ETA, on stderr; with
+    """One line per segment: steps, return, distance, steps/s and ETA (from this process's rate,
+    so a resumed run's ETA ignores the ``start_steps`` done before it), on stderr; with
     ``info["job_returns"]`` (a sweep chunk's per-job returns) those too."""
 
-    def __init__(self, total_steps: int, enabled: bool = True, stream=None):
+    def __init__(self, total_steps: int, enabled: bool = True, stream=None, start_steps: int = 0):
         self.total = total_steps
+        self.start = start_steps             # steps done before this process (a resumed run)
         self.enabled = enabled
         self.stream = stream or sys.stderr
         self.t0 = time.perf_counter()
@@ -48,7 +50,7 @@ class ProgressPrinter:
             return
         done = info["env_steps"]
         elapsed = time.perf_counter() - self.t0
-        eta = elapsed / max(done, 1) * max(self.total - done, 0)
+        eta = elapsed / max(done - self.start, 1) * max(self.total - done, 0)
         frac = done / max(self.total, 1)
         bar = "#" * int(20 * frac) + "-" * (20 - int(20 * frac))
         print(f"[{bar}] {done:>11,d}/{self.total:,d} steps  return {info['episode_return']:9.3f}"

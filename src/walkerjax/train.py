@@ -132,7 +132,8 @@ def train(config: TrainConfig, *, progress: bool | None = None,
                 f"done); " + (f"{left} segment(s) to go" if left > 0 else "nothing left to train"))
     elif resume and log:
         log(f"no checkpoint in {out}: starting from scratch")
-    printer = ProgressPrinter(c.iterations * c.batch_size, enabled=show)
+    printer = ProgressPrinter(c.iterations * c.batch_size, enabled=show,
+                              start_steps=start_segment * program.iterations_per_segment * c.batch_size)
     timed_steps, timed_seconds = 0, 0.0
     for seg in range(start_segment, c.num_segments):
         t0 = time.perf_counter()
