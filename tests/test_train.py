@@ -16,6 +16,7 @@ init + segment + rollout and 2-job sweep, and ``_ppo_update`` alone.
 from __future__ import annotations
 
 import csv
+import importlib
 import json
 import math
 import shutil
@@ -99,9 +100,26 @@ SWEEP_GRID = {"policy_hidden": [(16, 16), (8,)], "seed": [0, 1], "learning_rate"
 
 
 @pytest.fixture(scope="module")
-def sweep_result():
-    # chunk_size=2: each compiled call vmaps 2 jobs, the same program as the CLI's 2-seed sweep.
-    return sweep(BASE, SWEEP_GRID, chunk_size=2, progress=False)
+def sweep_saves(tmp_path_factory):
+    """The sweep of SWEEP_GRID with an out_dir, and the jobs each of its saves wrote."""
+    sweep_module = importlib.import_module("walkerjax.sweep")   # walkerjax.sweep is the function
+    saves, real_save = [], sweep_module.save
+
+    def recording_save(result, out, grid):
+        saves.append([dict(r) for r in result.rows])
+        real_save(result, out, grid)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(sweep_module, "save", recording_save)
+        # chunk_size=2: each compiled call vmaps 2 jobs, the same program as the CLI's 2-seed sweep.
+        result = sweep(BASE, SWEEP_GRID, chunk_size=2, progress=False,
+                       out_dir=str(tmp_path_factory.mktemp("sweep")))
+    return result, saves
+
+
+@pytest.fixture(scope="module")
+def sweep_result(sweep_saves):
+    return sweep_saves[0]
 
 
 def _job(res, **point) -> int:
@@ -176,6 +194,16 @@ def test_static_axis_gives_one_program_per_static_config(sweep_result):
     big = sweep_result.metrics[_job(sweep_result, policy_hidden=(16, 16), seed=0, learning_rate=1e-3)]
     small = sweep_result.metrics[_job(sweep_result, policy_hidden=(8,), seed=0, learning_rate=1e-3)]
     assert not np.allclose(big["policy_loss"], small["policy_loss"])
+
+
+def test_sweep_saves_each_chunks_jobs_as_they_finish(sweep_saves):
+    """A failure late in a sweep keeps what was computed: after each 2-job chunk the rows so far
+    are on disk; the last save is the full result."""
+    result, saves = sweep_saves
+    assert [len(rows) for rows in saves] == [2, 4, 6, 8]
+    for rows in saves[:-1]:
+        assert rows == [r for r in result.rows if r in rows]      # finished jobs, final values
+    assert saves[-1] == result.rows
 
 
 # --- (d) metric sanity -------------------------------------------------------------------------

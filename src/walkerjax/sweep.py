@@ -227,19 +227,33 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
                 per_job_metrics[job] = {k: v[j] for k, v in full.items()}
                 if keep_params:
                     per_job_params[job] = jax.tree.map(lambda x, j=j: x[j], final)
+            if out_dir and lead and any(m is None for m in per_job_metrics):
+                # the jobs finished so far, so a failure later in the sweep keeps them
+                save(_result(jobs, per_job_metrics, per_job_params, keep_params, compile_s,
+                             t_start, run_steps, run_s, len(groups)), Path(out_dir), grid)
 
-    rows = []
-    for (point, _), m in zip(jobs, per_job_metrics):
-        row = dict(point)
-        row.update({name: float(m[src][-1]) for name, src in FINAL_KEYS.items()})
-        row["env_steps"] = int(m["env_steps"][-1])
-        rows.append(row)
-    result = SweepResult(rows, per_job_metrics, [c for _, c in jobs], compile_s,
-                         time.perf_counter() - t_start, run_steps / run_s if run_s else float("nan"),
-                         len(groups), per_job_params if keep_params else None)
+    result = _result(jobs, per_job_metrics, per_job_params, keep_params, compile_s, t_start,
+                     run_steps, run_s, len(groups))
     if out_dir and lead:
         save(result, Path(out_dir), grid)
     return result
+
+
+def _result(jobs, per_job_metrics, per_job_params, keep_params, compile_s, t_start, run_steps,
+            run_s, programs) -> SweepResult:
+    """The SweepResult of the jobs with metrics (all of them once the sweep is done)."""
+    done = [i for i, m in enumerate(per_job_metrics) if m is not None]
+    rows = []
+    for i in done:
+        m = per_job_metrics[i]
+        row = dict(jobs[i][0])
+        row.update({name: float(m[src][-1]) for name, src in FINAL_KEYS.items()})
+        row["env_steps"] = int(m["env_steps"][-1])
+        rows.append(row)
+    return SweepResult(rows, [per_job_metrics[i] for i in done], [jobs[i][1] for i in done],
+                       compile_s, time.perf_counter() - t_start,
+                       run_steps / run_s if run_s else float("nan"), programs,
+                       [per_job_params[i] for i in done] if keep_params else None)
 
 
 def _progress(m: dict, max_jobs: int = 16) -> dict:
