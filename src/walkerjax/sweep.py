@@ -295,8 +295,10 @@ def plot(rows: list[dict], grid: Mapping[str, Sequence[Any]], path: Path, metric
     for a, name in zip(ax[0], axes):
         values = list(grid[name])
         stats = [np.array([r[metric] for r in rows if r[name] == v], float) for v in values]
-        mean = [np.nanmean(s) for s in stats]
-        std = [np.nanstd(s) for s in stats]
+        with warnings.catch_warnings():          # a value whose jobs all have NaN: no point
+            warnings.simplefilter("ignore", RuntimeWarning)
+            mean = [np.nanmean(s) for s in stats]
+            std = [np.nanstd(s) for s in stats]
         x = np.arange(len(values))
         a.errorbar(x, mean, yerr=std, fmt="o-", capsize=4)
         a.set_xticks(x, [str(v) for v in values], rotation=30)
