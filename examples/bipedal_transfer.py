@@ -2,7 +2,7 @@
 warm-started from each normal policy (smaller learning rate, larger clip epsilon), seeds vmapped.
 
     python examples/bipedal_transfer.py --out runs/bipedal_transfer            # GPU scale
-    python examples/bipedal_transfer.py --num-envs 32 --rollout-length 128 \\
+    python examples/bipedal_transfer.py --num-envs 32 --rollout-length 256 \\
         --normal-steps 3000000 --hardcore-steps 3000000 --out runs/bipedal_cpu   # CPU scale
 
 The recipe is ``examples/bipedal_walker.yaml`` / ``bipedal_walker_hardcore.yaml``. Every phase is
@@ -65,8 +65,9 @@ PHASES = ("normal", "scratch", "transfer")
 def run(args, log=print) -> dict:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    shape = dict(num_envs=args.num_envs, rollout_length=args.rollout_length, segments=args.segments,
-                 checkpoint=False)
+    shape = {k: v for k, v in dict(num_envs=args.num_envs, rollout_length=args.rollout_length,
+                                   segments=args.segments).items() if v is not None}
+    shape["checkpoint"] = False
 
     def recipe(name: str, steps: int):
         return apply_overrides(load_config(EXAMPLES / name).replace(total_steps=steps, **shape),
@@ -139,9 +140,9 @@ def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default="runs/bipedal_transfer")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    p.add_argument("--num-envs", type=int, default=4096)
-    p.add_argument("--rollout-length", type=int, default=32)
-    p.add_argument("--segments", type=int, default=10)
+    p.add_argument("--num-envs", type=int, default=None, help="default: the YAML recipe's")
+    p.add_argument("--rollout-length", type=int, default=None, help="default: the YAML recipe's")
+    p.add_argument("--segments", type=int, default=None, help="default: the YAML recipe's")
     p.add_argument("--normal-steps", type=int, default=50_000_000)
     p.add_argument("--hardcore-steps", type=int, default=100_000_000)
     p.add_argument("--transfer-lrs", type=float, nargs="+", default=[1e-4, 3e-5])

@@ -2,16 +2,16 @@
 # Gaussian with state-dependent std, entropy coefficient annealed to 0, running observation and
 # reward normalisation, advantage standardisation, cosine learning-rate decay.
 #   walkerjax train bipedal_walker --config examples/bipedal_walker.yaml --out runs/bw_normal
-# GPU scale as written (4096 envs); on a CPU use e.g. --set num_envs=32 rollout_length=128.
+# GPU scale as written (1024 envs); on a CPU use e.g. --set num_envs=32 rollout_length=256.
 # Measured on one H100 with num_envs=2048 and 40.6M steps (seed 0): 151k env steps/s, deterministic
 # return 35.2 +- 25.3 over 100 courses (a slow gait, no finish): see README "BipedalWalker on one H100".
 env: bipedal_walker
 algo: ppo
 total_steps: 50000000
-num_envs: 4096
-rollout_length: 32
-epochs: 4
-minibatches: 8
+num_envs: 1024
+rollout_length: 64
+epochs: 8
+minibatches: 32
 segments: 20
 policy_hidden: [256, 256]
 value_hidden: [256, 256]
@@ -24,7 +24,7 @@ normalize_reward: true
 learning_rate: 3.0e-4
 lr_schedule: cosine
 clip_eps: 0.2
-gamma: 0.99
+gamma: 0.999
 gae_lambda: 0.95
 ent_coef: 1.0e-3
 ent_coef_final: 0.0

@@ -2,15 +2,15 @@
 # transfer: smaller learning rate, larger clip epsilon); from scratch: --set init_from=None.
 # Same recipe as examples/bipedal_walker.yaml otherwise.
 #   walkerjax train bipedal_walker_hardcore --config examples/bipedal_walker_hardcore.yaml --out runs/bw_hardcore
-# GPU scale as written (4096 envs); on a CPU use e.g. --set num_envs=32 rollout_length=128.
+# GPU scale as written (1024 envs); on a CPU use e.g. --set num_envs=32 rollout_length=256.
 env: bipedal_walker_hardcore
 init_from: runs/bw_normal
 algo: ppo
 total_steps: 100000000
-num_envs: 4096
-rollout_length: 32
-epochs: 4
-minibatches: 8
+num_envs: 1024
+rollout_length: 64
+epochs: 8
+minibatches: 32
 segments: 20
 policy_hidden: [256, 256]
 value_hidden: [256, 256]
@@ -23,7 +23,7 @@ normalize_reward: true
 learning_rate: 1.0e-4
 lr_schedule: cosine
 clip_eps: 0.3
-gamma: 0.99
+gamma: 0.999
 gae_lambda: 0.95
 ent_coef: 1.0e-3
 ent_coef_final: 0.0
