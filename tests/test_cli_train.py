@@ -95,6 +95,25 @@ def test_eval_reloads_the_run_into_its_own_subdirectory(train_dir):
         assert math.isclose(after[k], before[k], rel_tol=1e-6, abs_tol=1e-9), k
 
 
+def test_eval_checkpoint_of_an_unfinished_run(train_dir, tmp_path, capsys):
+    """A run dir with a config and checkpoints but no params/ (still training, or killed):
+    plain eval says what to do; --checkpoint evaluates the latest checkpoint, here the last
+    segment's, so it scores exactly like the final params."""
+    run = tmp_path / "unfinished"
+    run.mkdir()
+    shutil.copy(train_dir / "config.json", run)
+    shutil.copytree(train_dir / "checkpoints", run / "checkpoints")
+    err = _usage_error(capsys, ["eval", str(run), "--episodes", "1", "--video", "none"])
+    assert "no finished run" in err and "--checkpoint" in err
+    assert main(["eval", str(run), "--checkpoint", "--episodes", "1", "--video", "none",
+                 "--name", "ckpt"]) == 0
+    assert "checkpoint after segment 2 of 2" in capsys.readouterr().out
+    after = json.loads((run / "eval" / "ckpt" / "eval.json").read_text())
+    final = json.loads((train_dir / "eval.json").read_text())
+    for k in EVAL_KEYS:
+        assert math.isclose(after[k], final[k], rel_tol=1e-6, abs_tol=1e-9), k
+
+
 def test_train_resume_of_a_finished_run(train_dir, capsys):
     before = json.loads((train_dir / "result.json").read_text())
     argv = ["train", "passive_walker", "--out", str(train_dir), "--resume", "--eval-episodes", "0"]

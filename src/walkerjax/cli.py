@@ -545,6 +545,9 @@ def _add_eval(sub) -> None:
                    help="subdirectory of RUN_DIR/eval/ to write (default: the date and time, "
                         "e.g. 20261215-142501)")
     p.add_argument("--force", action="store_true", help="overwrite RUN_DIR/eval/NAME/ if it exists")
+    p.add_argument("--checkpoint", action="store_true",
+                   help="evaluate the latest training checkpoint instead of the final params (a "
+                        "run still training, or interrupted)")
     p.add_argument("--video", choices=("auto", "gif", "mp4", "none"), default="auto")
     p.set_defaults(func=cmd_eval)
 
@@ -573,14 +576,20 @@ def cmd_eval(args) -> int:
     if not 0 <= args.seed < 2 ** 32:
         raise UsageError(f"--seed must be in [0, 2**32), got {args.seed}")
     run_dir = Path(args.run_dir)
-    from walkerjax.train import NoRunError, load_run, read_run_config
-    if not (run_dir / "config.json").is_file() or not (run_dir / "params").is_dir():
-        raise NoRunError(f"{run_dir} holds no finished run (config.json and params/)")
-    cfg = read_run_config(run_dir)
-    cfg.check_env()
+    from walkerjax.train import NoRunError, load_checkpoint, load_run, read_run_config
+    if not args.checkpoint and (not (run_dir / "config.json").is_file()
+                                or not (run_dir / "params").is_dir()):
+        raise NoRunError(f"{run_dir} holds no finished run (config.json and params/); "
+                         "--checkpoint evaluates the latest checkpoint of an unfinished one")
+    if (run_dir / "config.json").is_file():
+        read_run_config(run_dir).check_env()
     out = _eval_out(run_dir, args.name, args.force)
     setup_compilation_cache()
-    program, params = load_run(run_dir)
+    if args.checkpoint:
+        program, params, segment = load_checkpoint(run_dir)
+        log(f"evaluating the checkpoint after segment {segment} of {program.config.num_segments}")
+    else:
+        program, params = load_run(run_dir)
     _evaluate_run(program, params, out, args.episodes, args.video, args.seed)
     return 0
 

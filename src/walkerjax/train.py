@@ -285,6 +285,19 @@ def load_run(run_dir: str | Path) -> tuple[Program, dict]:
     return program, _load_params(program, Path(run_dir))
 
 
+def load_checkpoint(run_dir: str | Path) -> tuple[Program, dict, int]:
+    """The program, parameters and segment count of a run directory's latest training checkpoint:
+    a run still training, or one that was interrupted (``walkerjax eval --checkpoint``)."""
+    run_dir = Path(run_dir)
+    if not (run_dir / "config.json").is_file() or ckpt.latest(run_dir) is None:
+        raise NoRunError(f"{run_dir} holds no training checkpoint (config.json and "
+                         "checkpoints/segment_*)")
+    program = Program(read_run_config(run_dir))
+    like, _ = jax.eval_shape(program.init, jax.random.PRNGKey(0), program.config.hparams())
+    state, segment = ckpt.restore(run_dir, like)
+    return program, program.params(state), segment
+
+
 class WarmStartError(ConfigError):
     """``init_from`` names no finished run, or one whose networks or env sizes do not fit."""
 
