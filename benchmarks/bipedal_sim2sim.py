@@ -3,7 +3,8 @@
     python benchmarks/bipedal_sim2sim.py RUN_DIR [RUN_DIR ...] [--episodes 100]
 
 RUN_DIR is a ``walkerjax train`` run directory (or a ``normal_seed<S>/`` of
-``examples/bipedal_transfer.py``) of ``bipedal_walker`` or ``bipedal_walker_hardcore``. Its
+``examples/bipedal_transfer.py``; ``--checkpoint``: its latest training checkpoint) of
+``bipedal_walker`` or ``bipedal_walker_hardcore``. Its
 deterministic policy (observation normaliser included) acts on Gymnasium's observations for
 ``--episodes`` episodes (reset seeds 0..N-1) and, side by side, on walkerjax's fresh courses.
 Prints the table and writes ``bipedal_sim2sim.json``: mean +- std of the return, finish and
@@ -23,7 +24,7 @@ from common import table, write
 from gymnasium_bipedal_reference import MODES, episode
 
 from walkerjax import evaluation
-from walkerjax.train import load_run
+from walkerjax.train import load_checkpoint, load_run
 
 
 def box2d_stats(act, env_id: str, episodes: int) -> dict:
@@ -41,10 +42,12 @@ def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("run_dirs", nargs="+")
     p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--checkpoint", action="store_true",
+                   help="the runs' latest training checkpoints instead of their final params")
     args = p.parse_args()
     rows, results = [], {}
     for run_dir in args.run_dirs:
-        program, params = load_run(run_dir)
+        program, params = load_checkpoint(run_dir)[:2] if args.checkpoint else load_run(run_dir)
         env_name = program.config.env
         mode = "hardcore" if "hardcore" in env_name else "normal"
         step = jax.jit(lambda o: program.act(params["policy"], params["obs_stats"], o))
