@@ -3,8 +3,10 @@
 # reward normalisation, advantage standardisation, cosine learning-rate decay.
 #   walkerjax train bipedal_walker --config examples/bipedal_walker.yaml --out runs/bw_normal
 # GPU scale as written (1024 envs); on a CPU use e.g. --set num_envs=32 rollout_length=256.
-# Measured on one H100 with num_envs=2048 and 40.6M steps (seed 0): 151k env steps/s, deterministic
-# return 35.2 +- 25.3 over 100 courses (a slow gait, no finish): see README "BipedalWalker on one H100".
+# gamma 0.999 and many gradient steps per sample made it walk in a CPU run with
+# --set num_envs=32 rollout_length=256 epochs=10 minibatches=32 (README "BipedalWalker PPO: the
+# recipe that walks"); this GPU shape (256 steps of 2,048 samples per 65k-step batch) has not run
+# yet. gamma 0.99 with 32 steps per 65k batch only shuffled (35 after 40M steps on an H100).
 env: bipedal_walker
 algo: ppo
 total_steps: 50000000
