@@ -1,8 +1,9 @@
 # The README's main job: BC-seeded PPO on the passive walker, small enough for 2 CPU cores.
-# Chosen so that every seed walks (issue 13): seeds 0-4 all walk 16.8-17.2 m with no falls in the
-# deterministic evaluation (README). What made the difference against the earlier settings
-# (beta decaying to 0 at half of 1M steps, (64, 64) policy, sigma 0.1), where 2 seeds of 5 fell:
-# a constant, strong imitation term on the states PPO visits, and a policy that fits the FSM better.
+# Chosen to walk across seeds (issue 13): in one walkerjax.sweep, seeds 0-9 all walk 16.8-17.3 m
+# with no falls in the deterministic evaluation; the unbatched `walkerjax train` walked with seeds 1
+# and 2 but fell with seed 0 (README). Against the earlier settings (beta decaying to 0 at half of 1M
+# steps, (64, 64) policy, sigma 0.1: 2 seeds of 5 fell) what helped is a constant, strong imitation
+# term on the states PPO visits, and a policy that fits the FSM's switches better.
 env: passive_walker
 algo: ppo
 bc_init: true          # behaviour cloning on FSM expert data first
