@@ -17,25 +17,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import gymnasium as gym
 import jax
 import numpy as np
 from common import table, write
-from gymnasium_bipedal_reference import MODES, episode
+from gymnasium_bipedal_reference import MODES, episode_returns
 
 from walkerjax import evaluation
 from walkerjax.train import load_checkpoint, load_run
-
-
-def box2d_stats(act, env_id: str, episodes: int) -> dict:
-    env = gym.make(env_id)
-    rows = [episode(env, seed, act) for seed in range(episodes)]
-    env.close()
-    ret = np.array([r["return"] for r in rows])
-    return {"episodes": episodes, "return_mean": float(ret.mean()), "return_std": float(ret.std()),
-            "finish_fraction": float(np.mean([r["finished"] for r in rows])),
-            "fall_fraction": float(np.mean([r["fell"] for r in rows])),
-            "length_mean": float(np.mean([r["length"] for r in rows])), "returns": ret.tolist()}
 
 
 def main():
@@ -51,8 +39,8 @@ def main():
         env_name = program.config.env
         mode = "hardcore" if "hardcore" in env_name else "normal"
         step = jax.jit(lambda o: program.act(params["policy"], params["obs_stats"], o))
-        box2d = box2d_stats(lambda o: np.asarray(step(np.asarray(o, np.float32)), np.float64),
-                            MODES[mode], args.episodes)
+        act = lambda o: np.asarray(step(np.asarray(o, np.float32)), np.float64)   # noqa: E731
+        box2d = episode_returns(MODES[mode], args.episodes, lambda: act, Path(run_dir).name)
         summary, _ = evaluation.evaluate(env_name, program.policy_fn(params), episodes=args.episodes,
                                          seed=1, episode_seconds=program.config.episode_seconds)
         ours = {"episodes": args.episodes, "return_mean": summary["mean_return"],

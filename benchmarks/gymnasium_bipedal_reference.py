@@ -37,11 +37,6 @@ JOINTS = ("hip0", "knee0", "hip1", "knee1")
 MOTOR_SPEED = (bw.SPEED_HIP, bw.SPEED_KNEE, bw.SPEED_HIP, bw.SPEED_KNEE)
 
 
-def heuristic_episode(env: gym.Env, seed: int) -> dict:
-    """One episode of Gymnasium's heuristic (a fresh controller): see :func:`episode`."""
-    return episode(env, seed, bw.BipedalWalkerHeuristics().step_heuristic)
-
-
 def episode(env: gym.Env, seed: int, act) -> dict:
     """One episode of ``act(obs) -> action`` from ``reset(seed)``: return, length, how it ended."""
     obs, _ = env.reset(seed=seed)
@@ -56,13 +51,20 @@ def episode(env: gym.Env, seed: int, act) -> dict:
 
 
 def heuristic_returns(env_id: str, episodes: int) -> dict:
+    return episode_returns(env_id, episodes, lambda: bw.BipedalWalkerHeuristics().step_heuristic,
+                           "heuristic")
+
+
+def episode_returns(env_id: str, episodes: int, make_act, name: str) -> dict:
+    """Return statistics of ``episodes`` episodes (reset seeds 0..N-1), each acted by a fresh
+    ``make_act()`` (an ``obs -> action`` function), with per-episode rows."""
     env = gym.make(env_id)
     rows = []
     for seed in range(episodes):
-        rows.append(heuristic_episode(env, seed))
+        rows.append(episode(env, seed, make_act()))
         if (seed + 1) % 10 == 0:
             r = [e["return"] for e in rows]
-            print(f"  {env_id} heuristic: {seed + 1}/{episodes} episodes, mean return {np.mean(r):.1f}", flush=True)
+            print(f"  {env_id} {name}: {seed + 1}/{episodes} episodes, mean return {np.mean(r):.1f}", flush=True)
     env.close()
     ret, length = np.array([e["return"] for e in rows]), np.array([e["length"] for e in rows])
     return {

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 import walkerjax as wj
-from walkerjax.config import apply_overrides, load_config, parse_value
+from walkerjax.config import apply_overrides, load_config, parse_axis
 from walkerjax.evaluation import evaluate
 from walkerjax.train import save_run
 from walkerjax.training import Program
@@ -130,10 +130,10 @@ def _plot(rows: list[dict], path: Path) -> None:
 
 
 def _axis(text: str) -> tuple[str, list]:
-    key, sep, values = text.partition("=")
-    if not sep or not values:
-        raise argparse.ArgumentTypeError(f"expected key=v1,v2,..., got {text!r}")
-    return key.strip(), [parse_value(v.strip()) for v in values.split(",")]
+    try:
+        return parse_axis(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
 
 
 def main():

@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from walkerjax.config import ConfigError, parse_value
+from walkerjax.config import ConfigError, parse_axis, parse_value
 
 PROG = "walkerjax"
 
@@ -312,27 +312,14 @@ def _load_train_config(args, resume: bool = False):
                                  f"{', '.join(diffs)}; a resumed run keeps its config: drop those "
                                  "values, or start a new run with another --out")
         cfg = cfg.replace(out_dir=out).validate().check_env()
-        if cfg.init_from is not None:
-            _check_warm_start_source(cfg.init_from)
+        if cfg.init_from is not None:     # a finished run with a valid config.json
+            from walkerjax.train import warm_start_source
+            warm_start_source(cfg.init_from)
         return cfg, grid
     except (UsageError, ConfigError):
         raise
     except (ValueError, TypeError, OSError) as e:
         raise UsageError(str(e).splitlines()[0]) from None
-
-
-def _check_warm_start_source(run_dir: str) -> None:
-    """``init_from`` names a finished run with a readable config (its networks and sizes are
-    compared when training starts, before anything compiles)."""
-    from walkerjax.train import WarmStartError, read_run_config
-    p = Path(run_dir)
-    if not (p / "config.json").is_file() or not (p / "params").is_dir():
-        raise WarmStartError(f"TrainConfig.init_from={run_dir!r} is invalid: {p} holds no "
-                             "finished run (config.json and params/)")
-    try:
-        read_run_config(p)
-    except ConfigError as e:
-        raise WarmStartError(f"TrainConfig.init_from={run_dir!r} is invalid: {e}") from None
 
 
 def _resume_base(out: Path):
@@ -482,10 +469,11 @@ def cmd_sweep(args) -> int:
         check_out_dir(args.out)
     cfg, grid = _load_train_config(args)
     for spec in _flatten(args.grid):
-        key, sep, values = spec.partition("=")
-        if not sep or not values:
-            raise UsageError(f"--grid expects key=v1,v2,..., got {spec!r}")
-        grid[key.strip()] = [parse_value(v.strip()) for v in values.split(",")]
+        try:
+            key, values = parse_axis(spec)
+        except ValueError as e:
+            raise UsageError(f"--grid: {e}") from None
+        grid[key] = values
     if not grid:
         raise UsageError("no grid axes: pass --grid key=v1,v2 or a config file with a 'grid' mapping")
     from walkerjax.sweep import expand_grid, sweep

@@ -397,6 +397,14 @@ def parse_value(text: str) -> Any:
         return text
 
 
+def parse_axis(spec: str) -> tuple[str, list]:
+    """A grid axis ``key=v1,v2,...`` (CLI ``--grid``): the key and its parsed values."""
+    key, sep, values = spec.partition("=")
+    if not sep or not values or not key.strip():
+        raise ValueError(f"expected key=v1,v2,..., got {spec!r}")
+    return key.strip(), [parse_value(v.strip()) for v in values.split(",")]
+
+
 def apply_overrides(config: TrainConfig, pairs: list[str]) -> TrainConfig:
     """Applies ``key=value`` strings (CLI ``--set``)."""
     d = {}

@@ -258,7 +258,7 @@ def episode_stats(traj: dict[str, np.ndarray], dt: float) -> dict[str, np.ndarra
     else:   # no truncation flag: an episode that ended before the last recorded step fell
         fell = (done.sum(0) > 0) & (length < T)
     if "nonfinite_action" in traj:    # a NaN / inf action is a failure, never walking
-        fell = fell | ((np.asarray(traj["nonfinite_action"], np.float64) * alive).sum(0) > 0)
+        fell = fell | _ever(traj, "nonfinite_action")
     ret = (np.asarray(traj["reward"], np.float64) * alive).sum(0)
     return {"length": length, "time": time_s, "distance": distance, "speed": speed,
             "fell": fell, "return": ret}
@@ -283,13 +283,15 @@ def summarize(traj: dict[str, np.ndarray], dt: float) -> dict[str, float]:
             "std_return": float(np.std(s["return"])),
             "mean_length_s": float(np.mean(s["time"]))}
     if "nonfinite_action" in traj:
-        alive = np.asarray(traj["alive"], np.float64)
-        summary["nonfinite_rate"] = float(np.mean(
-            (np.asarray(traj["nonfinite_action"], np.float64) * alive).sum(0) > 0))
+        summary["nonfinite_rate"] = float(np.mean(_ever(traj, "nonfinite_action")))
     if "finished" in traj:     # envs with a finish line (BipedalWalker)
-        alive = np.asarray(traj["alive"], np.float64)
-        summary["finish_rate"] = float(np.mean((np.asarray(traj["finished"]) * alive).sum(0) > 0))
+        summary["finish_rate"] = float(np.mean(_ever(traj, "finished")))
     return summary
+
+
+def _ever(traj: dict[str, np.ndarray], key: str) -> np.ndarray:
+    """Per episode: whether ``traj[key]`` was set at some step while the episode was alive."""
+    return (np.asarray(traj[key], np.float64) * np.asarray(traj["alive"], np.float64)).sum(0) > 0
 
 
 def _overrides_key(overrides: dict) -> tuple:

@@ -314,6 +314,15 @@ _WARM_START_KEYS = {
 }
 
 
+def warm_start_source(run_dir: str | Path) -> Program:
+    """The program of the run ``init_from`` names; :class:`WarmStartError` (one line) when the
+    directory holds no finished run or its config.json is unreadable or invalid."""
+    try:
+        return _run_program(Path(run_dir))
+    except ConfigError as e:
+        raise WarmStartError(f"TrainConfig.init_from={str(run_dir)!r} is invalid: {e}") from None
+
+
 def load_warm_start(program: Program) -> dict | None:
     """The params of the run ``program.config.init_from`` names (policy, value, obs and reward
     normaliser statistics), or None without ``init_from``.
@@ -325,10 +334,7 @@ def load_warm_start(program: Program) -> dict | None:
     if program.config.init_from is None:
         return None
     run_dir = Path(program.config.init_from)
-    try:
-        source = _run_program(run_dir)
-    except ConfigError as e:
-        raise WarmStartError(f"TrainConfig.init_from={str(run_dir)!r} is invalid: {e}") from None
+    source = warm_start_source(run_dir)
     diffs = [f"{name} {get(source)} there vs {get(program)} here"
              for name, get in _WARM_START_KEYS.items() if get(source) != get(program)]
     if diffs:
