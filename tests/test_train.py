@@ -271,6 +271,26 @@ def test_bc_init_ppo_starts_from_the_bc_policy(bc_init_run, bc_run, base_run):
     assert bc_init_run.metrics["env_steps"][-1] == 1024
 
 
+def test_bc_sweep_clones_each_job_without_training(bc_run):
+    """algo="bc" in a sweep: each job is the behaviour cloning of its own seed and learning rate
+    (the same as ``train``), no PPO runs, and the rows carry the held-out fit."""
+    res = sweep(BASE.replace(algo="bc"), {"seed": [0, 1], "bc_learning_rate": [1e-2, 1e-3]},
+                progress=False, keep_params=True)
+    single = _job(res, seed=0, bc_learning_rate=1e-2)
+    assert set(res.metrics[single]) == {"bc_train_loss", "bc_test_loss", "bc_test_r2"}
+    for k, v in bc_run.bc_metrics.items():
+        np.testing.assert_allclose(res.metrics[single][k], v, rtol=1e-4, atol=1e-6, err_msg=k)
+    assert_trees_equal(res.params[single]["policy"], bc_run.params["policy"])
+    row = res.rows[single]
+    assert "env_steps" not in row and "final_return" not in row
+    assert row["final_bc_test_loss"] == pytest.approx(float(bc_run.bc_metrics["bc_test_loss"][-1]),
+                                                      rel=1e-4)
+    assert row["bc_test_r2"] == pytest.approx(float(np.mean(bc_run.bc_metrics["bc_test_r2"])),
+                                              rel=1e-4)
+    losses = {(r["seed"], r["bc_learning_rate"]): r["final_bc_test_loss"] for r in res.rows}
+    assert len(set(losses.values())) == 4, losses            # every job cloned on its own terms
+
+
 # --- (f) TRPO ----------------------------------------------------------------------------------
 def test_trpo_respects_the_trust_region(trpo_run):
     m, c = trpo_run.metrics, trpo_run.config

@@ -510,12 +510,18 @@ def cmd_sweep(args) -> int:
     log(f"sweep of {n_jobs} jobs on {cfg.env}; out {cfg.out_dir}")
     res = sweep(cfg.replace(out_dir=None), grid, devices=devices, chunk_size=args.chunk_size,
                 out_dir=cfg.out_dir)
-    best = max(res.rows, key=lambda r: r["final_return"])
+    if cfg.algo == "bc":   # no env steps; R^2, unlike the loss, compares across bc_loss choices
+        best = max(res.rows, key=lambda r: r["bc_test_r2"])
+        score = [("best BC test R^2", f"{best['bc_test_r2']:.3f}"),
+                 ("its BC test loss", f"{best['final_bc_test_loss']:.4g}")]
+    else:
+        best = max(res.rows, key=lambda r: r["final_return"])
+        score = [("env steps/s (all jobs)", f"{res.steps_per_second:,.0f}"),
+                 ("best final return", f"{best['final_return']:.3f}")]
     print_table(f"sweep: {n_jobs} jobs in {res.programs} compiled program(s)", [
-        ("compile [s]", f"{res.compile_seconds:.1f}"), ("wall [s]", f"{res.wall_seconds:.1f}"),
-        ("env steps/s (all jobs)", f"{res.steps_per_second:,.0f}"),
-        ("best job", ", ".join(f"{k}={best[k]}" for k in grid)),
-        ("best final return", f"{best['final_return']:.3f}")])
+        ("compile + cloning [s]" if cfg.algo == "bc" else "compile [s]",
+         f"{res.compile_seconds:.1f}"), ("wall [s]", f"{res.wall_seconds:.1f}"),
+        ("best job", ", ".join(f"{k}={best[k]}" for k in grid)), *score])
     log(f"wrote {cfg.out_dir}/sweep.csv, sweep.json, sweep.png")
     return 0
 

@@ -151,7 +151,10 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
     (see :func:`slice_jobs`); the result then holds only those jobs' rows. ``keep_params`` keeps
     each job's final policy, value and normalisers (``SweepResult.params``, in row order) for
     evaluation with ``Program(result.configs[j]).act``. With ``init_from`` every job of a group
-    starts from the same params (:func:`walkerjax.train.load_warm_start`).
+    starts from the same params (:func:`walkerjax.train.load_warm_start`). With ``algo="bc"``
+    each job is only the behaviour cloning (run in the compiled init, whose time then counts as
+    compile time); its metrics are the BC curves and its row holds ``final_bc_test_loss`` and
+    ``bc_test_r2`` (mean over action dimensions) instead of returns.
 
     Several devices on one host: ``devices=None`` (the default) uses all of
     ``jax.local_devices()``; pass ``jax.local_devices()[:k]`` for fewer. A list of one device
@@ -195,15 +198,21 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
             padded = -(-len(chunk) // n_dev) * n_dev
             keys, hps = _place(_stack_jobs([jobs[i][1] for i in chunk], padded), mesh)
             t = time.perf_counter()
+            bc_only = program.config.algo == "bc"
             if padded not in compiled:
                 init = init_fn.lower(keys, hps, warm).compile()
-                state, _ = init(keys, hps, warm)
-                compiled[padded] = init, seg_fn.lower(state, hps).compile()
+                state, bc = init(keys, hps, warm)
+                compiled[padded] = init, None if bc_only else seg_fn.lower(state, hps).compile()
             else:
-                state, _ = compiled[padded][0](keys, hps, warm)
+                state, bc = compiled[padded][0](keys, hps, warm)
             seg = compiled[padded][1]
             compile_s += time.perf_counter() - t
             c0 = program.config
+            if bc_only:      # behaviour cloning happens inside init: its metrics are the job's
+                bc = {k: v[:len(chunk)] for k, v in _to_host(bc).items()}
+                _store(chunk, bc, _to_host(program.params(state)) if keep_params else None,
+                       per_job_metrics, per_job_params)
+                continue
             printer = ProgressPrinter(c0.iterations * c0.batch_size, enabled=progress)
             history = []
             for s in range(c0.num_segments):
@@ -222,11 +231,8 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
                     printer.update({"env_steps": int(m["env_steps"][0, -1]),
                                     "steps_per_second": steps / dt, **_progress(m)})
             full = {k: np.concatenate([h[k] for h in history], axis=1) for k in history[0]}
-            final = _to_host(program.params(state)) if keep_params else None
-            for j, job in enumerate(chunk):
-                per_job_metrics[job] = {k: v[j] for k, v in full.items()}
-                if keep_params:
-                    per_job_params[job] = jax.tree.map(lambda x, j=j: x[j], final)
+            _store(chunk, full, _to_host(program.params(state)) if keep_params else None,
+                   per_job_metrics, per_job_params)
             if out_dir and lead and any(m is None for m in per_job_metrics):
                 # the jobs finished so far, so a failure later in the sweep keeps them
                 save(_result(jobs, per_job_metrics, per_job_params, keep_params, compile_s,
@@ -239,6 +245,14 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
     return result
 
 
+def _store(chunk, metrics, params, per_job_metrics, per_job_params) -> None:
+    """Files a finished chunk's per-job metrics (and params, when kept) under the jobs' indices."""
+    for j, job in enumerate(chunk):
+        per_job_metrics[job] = {k: v[j] for k, v in metrics.items()}
+        if params is not None:
+            per_job_params[job] = jax.tree.map(lambda x, j=j: x[j], params)
+
+
 def _result(jobs, per_job_metrics, per_job_params, keep_params, compile_s, t_start, run_steps,
             run_s, programs) -> SweepResult:
     """The SweepResult of the jobs with metrics (all of them once the sweep is done)."""
@@ -247,8 +261,12 @@ def _result(jobs, per_job_metrics, per_job_params, keep_params, compile_s, t_sta
     for i in done:
         m = per_job_metrics[i]
         row = dict(jobs[i][0])
-        row.update({name: float(m[src][-1]) for name, src in FINAL_KEYS.items()})
-        row["env_steps"] = int(m["env_steps"][-1])
+        if "env_steps" in m:
+            row.update({name: float(m[src][-1]) for name, src in FINAL_KEYS.items()})
+            row["env_steps"] = int(m["env_steps"][-1])
+        else:       # algo="bc" (cloning happens in init): the held-out fit of the cloned policy
+            row.update({"final_bc_test_loss": float(m["bc_test_loss"][-1]),
+                        "bc_test_r2": float(np.mean(m["bc_test_r2"]))})
         rows.append(row)
     return SweepResult(rows, [per_job_metrics[i] for i in done], [jobs[i][1] for i in done],
                        compile_s, time.perf_counter() - t_start,
@@ -282,7 +300,8 @@ def save(result: SweepResult, out: Path, grid: Mapping[str, Sequence[Any]]) -> N
             "programs": result.programs, "grid": {k: list(v) for k, v in grid.items()},
             "base_config": result.configs[0].to_dict(), "run_info": run_info()}
     (out / "sweep.json").write_text(json.dumps(meta, indent=2, default=str))
-    plot(result.rows, grid, out / "sweep.png")
+    plot(result.rows, grid, out / "sweep.png",
+         metric="final_return" if "final_return" in keys else "bc_test_r2")
 
 
 def plot(rows: list[dict], grid: Mapping[str, Sequence[Any]], path: Path, metric: str = "final_return"):
