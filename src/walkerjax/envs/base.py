@@ -21,6 +21,7 @@ from typing import Any, Callable
 import jax
 import jax.numpy as jnp
 import mujoco
+import numpy as np
 from mujoco import mjx
 
 BACKENDS = ("jax", "warp", "mujoco")
@@ -171,6 +172,21 @@ class MjxEnv(Env):
     @property
     def dt(self) -> float:
         return float(self.mj_model.opt.timestep) * self.n_substeps
+
+    # Defined here, not on Env, so that Wrapper.__getattr__ forwards them to the raw env.
+    @property
+    def observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(low, high) float32 arrays of shape (observation_size,): unbounded unless an env
+        overrides it."""
+        high = np.full(self.observation_size, np.inf, np.float32)
+        return -high, high
+
+    @property
+    def action_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(low, high) float32 arrays of shape (action_size,): walkerjax envs take actions in
+        [-1, 1], mapped onto their actuators (values beyond are clipped)."""
+        high = np.ones(self.action_size, np.float32)
+        return -high, high
 
     @property
     def mujoco_threads(self) -> int | None:
