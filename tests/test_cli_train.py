@@ -79,7 +79,10 @@ def test_train_writes_the_run_and_its_evaluation(train_dir):
     ev = json.loads((train_dir / "eval.json").read_text())
     assert set(EVAL_KEYS) <= set(ev) and ev["episodes"] == 1
     assert 0 < ev["mean_length_s"] <= 1.0 + 1e-9                  # episode_seconds=1
-    assert ev["fall_rate"] in (0.0, 1.0)
+    # 1024 steps leave the policy near its mean-zero start: like the zero action, it falls before
+    # the 1 s limit (at 0.82 s); the one episode is a fall exactly when it ended early
+    assert ev["fall_rate"] == 1.0 and ev["mean_length_s"] < 0.95, ev
+    assert ev["mean_distance"] > 0                               # down the ramp, forwards
 
 
 def test_eval_reloads_the_run_into_its_own_subdirectory(train_dir):

@@ -1,5 +1,6 @@
 """TrainConfig: validation, YAML/JSON/CLI-style loading, static keys, hyperparameter pytrees,
-schedules and iteration rounding. Nothing here compiles a training program."""
+schedules and iteration rounding. Nothing here compiles a training program (one test traces the
+PPO, TRPO and behaviour-cloning programs to see which hyperparameters they read)."""
 
 from __future__ import annotations
 
@@ -7,14 +8,17 @@ import dataclasses
 import json
 import math
 
+import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from walkerjax.config import (NUMERIC_FIELDS, HParams, TrainConfig, apply_overrides, from_dict,
                               load_config)
-from walkerjax.sweep import expand_grid
-from walkerjax.training import Program, imitation_weight, schedule
+from walkerjax.sweep import _stack_jobs, expand_grid
+from walkerjax.training import Program, Transition, imitation_weight, schedule
+from walkerjax.training import _adam as adam
 
 
 # --- validation ----------------------------------------------------------------------------------
@@ -232,22 +236,105 @@ def test_static_key_differs_for_static_changes(changes):
     assert base.static_key() != base.replace(**changes).static_key()
 
 
-def test_hparams_hold_the_numeric_fields():
-    cfg = TrainConfig(learning_rate=1e-3, gamma=0.97, beta0=0.7, max_kl=0.02, reward_scale=3.0,
-                      clip_eps_final=0.05, reward_clip=4.0)
-    hp = cfg.hparams()
-    assert isinstance(hp, HParams) and hp._fields == NUMERIC_FIELDS
+# Float fields that are static: they set the initial networks (init_std), how the BC data is split
+# (bc_holdout) and the episode length in steps (episode_seconds), so they shape the program.
+STATIC_FLOATS = ("init_std", "bc_holdout", "episode_seconds")
+# A valid value other than the default, for each numeric field.
+OTHER_VALUE = dict(learning_rate=1e-3, clip_eps=0.3, clip_eps_final=0.05, vf_coef=0.7,
+                   ent_coef=0.02, ent_coef_final=0.004, gamma=0.97, gae_lambda=0.9,
+                   max_grad_norm=2.0, reward_scale=3.0, reward_clip=4.0, beta0=0.7,
+                   beta_decay=0.25, max_kl=0.02, cg_damping=0.3, backtrack_coef=0.6,
+                   bc_learning_rate=3e-3)
+
+
+def test_every_float_hyperparameter_of_the_config_is_a_numeric_field():
+    """A float field added to TrainConfig is either traced (in NUMERIC_FIELDS, so in HParams) or
+    one of the known static floats; none is left out of both."""
+    floats = {f.name for f in dataclasses.fields(TrainConfig)
+              if isinstance(f.default, float) or f.name == "episode_seconds"}
+    assert floats - set(STATIC_FLOATS) == set(NUMERIC_FIELDS)
+    assert set(OTHER_VALUE) == set(NUMERIC_FIELDS)
+    base = TrainConfig()                     # static floats (and e.g. num_envs) are in the key
+    for f, v in dict(init_std=0.3, bc_holdout=0.2, episode_seconds=2.0, num_envs=32).items():
+        assert base.replace(**{f: v}).static_key() != base.static_key(), f
+
+
+@pytest.mark.parametrize("field", NUMERIC_FIELDS)
+def test_a_numeric_field_changes_only_its_traced_value(field):
+    """Changing one numeric field keeps the static key (the compiled program) and changes exactly
+    that field's leaf of the HParams the program takes as an argument: in ``hparams()`` (train)
+    and in the sweep's stacked job axis."""
+    base = TrainConfig(num_envs=16).validate()
+    other = base.replace(**{field: OTHER_VALUE[field]}).validate()
+    assert OTHER_VALUE[field] != getattr(base, field)
+    assert other.static_key() == base.static_key()
+    hp, hp_other = base.hparams(), other.hparams()
+    assert isinstance(hp_other, HParams)
     for f in NUMERIC_FIELDS:
-        v = getattr(hp, f)
-        assert v.shape == () and v.dtype == jnp.float32, f
-        assert float(v) == np.float32(getattr(cfg, f)), f
-    assert float(hp.learning_rate) == np.float32(1e-3) and float(hp.max_kl) == np.float32(0.02)
-    assert float(hp.clip_eps_final) == np.float32(0.05) and float(hp.reward_clip) == 4.0
-    fields = {f.name: f for f in dataclasses.fields(TrainConfig)}
-    for f in NUMERIC_FIELDS:                 # all numeric fields are float config fields
-        assert isinstance(fields[f].default, float), f
-    for f in ("seed", "num_envs", "rollout_length", "epochs", "minibatches", "arch", "algo"):
-        assert f not in NUMERIC_FIELDS
+        a, b = getattr(hp, f), getattr(hp_other, f)
+        assert isinstance(b, jax.Array) and b.shape == () and b.dtype == jnp.float32, f
+        assert float(a) == np.float32(getattr(base, f)), f
+        if f == field:
+            assert float(b) == np.float32(OTHER_VALUE[field])
+        else:
+            assert float(b) == float(a), f
+    _, stacked = _stack_jobs([base, other], pad_to=3)      # the sweep's vmapped job axis
+    for f in NUMERIC_FIELDS:
+        want = [getattr(base, f), getattr(other, f), getattr(other, f)]
+        np.testing.assert_array_equal(getattr(stacked, f), np.float32(want), err_msg=f)
+    # a jitted function of the hparams takes both values without retracing: they are traced
+    fn = jax.jit(lambda h: getattr(h, field) * 2.0)
+    assert float(fn(hp_other)) == np.float32(OTHER_VALUE[field]) * 2
+    assert float(fn(hp)) == np.float32(getattr(base, field)) * 2
+    assert fn._cache_size() == 1
+
+
+def _hparams_read_by(fn, *args) -> set:
+    """The NUMERIC_FIELDS whose HParams leaf (``fn``'s last argument) some operation of ``fn``'s
+    traced program takes as an input (an unused leaf appears in no equation)."""
+    jaxpr = jax.make_jaxpr(fn)(*args).jaxpr
+    hp_vars = jaxpr.invars[-len(NUMERIC_FIELDS):]
+    read = {id(v) for eqn in jaxpr.eqns for v in eqn.invars} | {id(v) for v in jaxpr.outvars}
+    return {f for f, v in zip(NUMERIC_FIELDS, hp_vars) if id(v) in read}
+
+
+def test_every_numeric_field_reaches_the_training_program(monkeypatch):
+    """Traces (does not compile) the PPO segment with every schedule and reward normalisation on,
+    the TRPO segment and behaviour cloning: each numeric field is read by the program of the
+    algorithm it belongs to, as a traced input (a field read from the static config instead
+    would be a constant of the program: a sweep would give every job the first job's value).
+    The env reset, the rollout and the expert data read no hyperparameter; stand-ins of their
+    shapes spare tracing MJX."""
+    tiny = TrainConfig(env="passive_walker", num_envs=2, rollout_length=2, minibatches=1,
+                       epochs=1, total_steps=4, segments=1, policy_hidden=(4,), value_hidden=(4,),
+                       bc_steps=8, bc_batch_size=4, bc_epochs=1)
+    key = jax.random.PRNGKey(0)
+    ppo = Program(tiny.replace(lr_schedule="linear", ent_schedule="cosine",
+                               clip_schedule="linear", normalize_reward=True))
+    trpo = Program(tiny.replace(algo="trpo"))
+    n_obs, n_act = ppo.env.observation_size, ppo.env.action_size
+    z = lambda *shape: jnp.zeros((tiny.rollout_length, tiny.num_envs, *shape))  # noqa: E731
+    traj = Transition(obs=z(n_obs), raw_obs=z(n_obs), raw_action=z(n_act), log_prob=z(),
+                      value=z(), next_value=z(), reward=z(), termination=z(), done=z(),
+                      expert_action=z(n_act), completed={k: z() for k in ("return", "length",
+                                                                         "distance")})
+    for program in (ppo, trpo):
+        monkeypatch.setattr(program, "_rollout", lambda ts: (ts, traj))
+        monkeypatch.setattr(program.env, "reset", lambda k: jnp.zeros(()))   # the env state
+    monkeypatch.setattr(ppo, "collect_expert",
+                        lambda k, n: (jnp.zeros((n, n_obs)), jnp.zeros((n, n_act))))
+    hp = ppo.config.hparams()
+    state, _ = jax.eval_shape(ppo.init, key, hp)
+    common = {"learning_rate", "max_grad_norm", "gamma", "gae_lambda", "reward_scale"}
+    assert _hparams_read_by(ppo.run_segment, state, hp) == common | {
+        "clip_eps", "clip_eps_final", "vf_coef", "ent_coef", "ent_coef_final", "reward_clip",
+        "beta0", "beta_decay"}
+    # TRPO's state: the same but for the optimiser, which trains the value net only
+    state = state._replace(opt_state=jax.eval_shape(adam(1.0, 1.0).init, state.value))
+    assert _hparams_read_by(trpo.run_segment, state, hp) == common | {
+        "max_kl", "cg_damping", "backtrack_coef"}
+    policy = eqx.filter(ppo._make_networks(key)[0], eqx.is_array)
+    assert _hparams_read_by(ppo.behaviour_cloning, key, policy, hp) == {"bc_learning_rate"}
 
 
 def test_networks_and_arch_override():

@@ -120,7 +120,9 @@ def test_cli_expert_writes_outputs(tmp_path, capsys):
               "seed", "jax_version", "mujoco_version", "device"):
         assert k in result, k
     assert result["episodes"] == 2 and result["env"] == "passive_walker"
-    assert 0.0 <= result["fall_rate"] <= 1.0
+    # the FSM expert walks both 2 s episodes to the time limit (a zero action falls at ~0.8 s)
+    assert result["fall_rate"] == 0.0 and result["mean_length_s"] == pytest.approx(2.0)
+    assert result["mean_speed"] > 0.3, result
     assert (out / "gait.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     video = out / result["video"]
     assert video.name in ("episode.gif", "episode.mp4") and video.stat().st_size > 1000

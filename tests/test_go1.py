@@ -188,7 +188,9 @@ def test_open_loop_prior_trots_without_falling(rollouts):
     assert np.all(contacts.sum(1) >= 1)                   # never airborne for a whole control step
     speed = (prior["x"][-1] - prior["x"][19]) / (SECONDS - 1.0)
     print(f"open-loop trot prior: mean forward speed {speed:+.3f} m/s over 1-10 s")
-    assert abs(speed) < 0.5
+    # the default prior (thigh phase pi/2) trots forwards at about +0.16 m/s (measured +0.162 on
+    # CPU, seed 0); standing still (~0) and the seed's backward-drifting prior (~-0.20) fail this
+    assert 0.10 < speed < 0.25, speed
 
 
 # --- errors and shapes without compiling ---------------------------------------------------------

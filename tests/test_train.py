@@ -10,11 +10,14 @@ Compiled programs: PPO init + segment (shared by every PPO ``train`` call; the B
 the same program as ``algo="bc"``), the 2-job vmapped sweep program of ``TINY`` (shared with the
 CLI sweep) and of its ``policy_hidden=(8,)`` variant, BC init, TRPO init + segment,
 reward-normalised PPO (``NORM``) init + segment, its warm-started transfer (``warm_config``)
-init + segment + rollout and 2-job sweep, and ``_ppo_update`` alone.
+init + segment + rollout and 2-job sweep, and ``_ppo_update`` alone (twice: the clip-epsilon
+schedule and the does-it-learn check). The sweep fixture counts XLA compilations with a
+``jax.monitoring`` listener.
 """
 
 from __future__ import annotations
 
+import collections
 import csv
 import importlib
 import json
@@ -101,20 +104,32 @@ SWEEP_GRID = {"policy_hidden": [(16, 16), (8,)], "seed": [0, 1], "learning_rate"
 
 @pytest.fixture(scope="module")
 def sweep_saves(tmp_path_factory):
-    """The sweep of SWEEP_GRID with an out_dir, and the jobs each of its saves wrote."""
+    """The sweep of SWEEP_GRID with an out_dir, the jobs each of its saves wrote, and the XLA
+    compilations it ran (a Counter of program names)."""
     sweep_module = importlib.import_module("walkerjax.sweep")   # walkerjax.sweep is the function
     saves, real_save = [], sweep_module.save
+    compiles = collections.Counter()
 
     def recording_save(result, out, grid):
         saves.append([dict(r) for r in result.rows])
         real_save(result, out, grid)
 
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(sweep_module, "save", recording_save)
-        # chunk_size=2: each compiled call vmaps 2 jobs, the same program as the CLI's 2-seed sweep.
-        result = sweep(BASE, SWEEP_GRID, chunk_size=2, progress=False,
-                       out_dir=str(tmp_path_factory.mktemp("sweep")))
-    return result, saves
+    def on_duration(event, seconds, **kwargs):
+        # fires for every XLA compile, persistent-cache hits included
+        if event == "/jax/core/compile/backend_compile_duration":
+            compiles[kwargs.get("fun_name")] += 1
+
+    jax.monitoring.register_event_duration_secs_listener(on_duration)
+    try:
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(sweep_module, "save", recording_save)
+            # chunk_size=2: each compiled call vmaps 2 jobs, the same program as the CLI's 2-seed
+            # sweep.
+            result = sweep(BASE, SWEEP_GRID, chunk_size=2, progress=False,
+                           out_dir=str(tmp_path_factory.mktemp("sweep")))
+    finally:
+        jax.monitoring.unregister_event_duration_listener(on_duration)
+    return result, saves, compiles
 
 
 @pytest.fixture(scope="module")
@@ -182,8 +197,12 @@ def test_sweep_jobs_use_their_own_hyperparameters(sweep_result):
 
 
 # --- (c) static axes ---------------------------------------------------------------------------
-def test_static_axis_gives_one_program_per_static_config(sweep_result):
+def test_static_axis_gives_one_program_per_static_config(sweep_saves):
+    sweep_result, _, compiles = sweep_saves
     assert len(sweep_result.rows) == len(sweep_result.configs) == len(sweep_result.metrics) == 8
+    # XLA compiled one init and one segment program per static config (2), though 4 chunks of 2
+    # jobs ran: each group's second chunk reused its programs
+    assert compiles["jit(init)"] == compiles["jit(run_segment)"] == 2, compiles
     assert sweep_result.programs == 2
     assert len({c.static_key() for c in sweep_result.configs}) == 2
     for row, cfg in zip(sweep_result.rows, sweep_result.configs):
@@ -199,7 +218,7 @@ def test_static_axis_gives_one_program_per_static_config(sweep_result):
 def test_sweep_saves_each_chunks_jobs_as_they_finish(sweep_saves):
     """A failure late in a sweep keeps what was computed: after each 2-job chunk the rows so far
     are on disk; the last save is the full result."""
-    result, saves = sweep_saves
+    result, saves, _ = sweep_saves
     assert [len(rows) for rows in saves] == [2, 4, 6, 8]
     for rows in saves[:-1]:
         assert rows == [r for r in result.rows if r in rows]      # finished jobs, final values
@@ -471,6 +490,57 @@ def test_ppo_receives_the_scheduled_clip_eps(kind, monkeypatch):
         m = update(jnp.float32(p))
         np.testing.assert_allclose(m["loss_clip_eps"], closed_form, rtol=1e-6, err_msg=str(p))
         np.testing.assert_allclose(m["clip_eps"], closed_form, rtol=1e-6, err_msg=str(p))
+
+
+def test_ppo_update_moves_the_policy_towards_positive_advantages():
+    """Does the update learn: the compiled PPO update (loss, gradient, Adam: 2 epochs x 2
+    minibatches) on a fixed batch at one observation, half the actions with advantage +1 and
+    half with -1, moves the action mean and log std the way the surrogate's closed-form gradient
+    says, so the +1 actions get likelier and the -1 actions less likely. A flipped sign anywhere
+    (surrogate, advantages, optimiser step) moves every one of them the other way."""
+    program = Program(BASE)
+    hp = BASE.replace(beta0=0.0, ent_coef=0.0, ent_coef_final=0.0).hparams()   # surrogate only
+    policy, value = (eqx.filter(m, eqx.is_array)
+                     for m in program._make_networks(jax.random.PRNGKey(0)))
+    opt_state = training._adam(hp.max_grad_norm, hp.learning_rate).init((policy, value))
+    ts = TrainState(policy, value, opt_state, *[None] * (len(TrainState._fields) - 3))
+    n, half = BASE.batch_size, BASE.batch_size // 2
+    obs = jnp.tile(jax.random.normal(jax.random.PRNGKey(1), (11,)), (n, 1))
+    # each action dimension: where the +1 and the -1 actions lie, in std units from the mean
+    # (chosen so that every sample pushes the mean and the std of a dimension the same way, so
+    # each shuffled minibatch agrees with the whole batch)
+    z_pos, z_neg = np.array([2.0, -0.5, 0.5]), np.array([-0.5, 2.0, -2.0])
+    adv = np.r_[np.ones(half), -np.ones(half)]
+    z = np.where(adv[:, None] > 0, z_pos, z_neg)
+
+    def loc_log_std(pol):
+        d = program.policy(pol).dist(obs[0])
+        return np.asarray(d.loc, np.float64), np.asarray(d.log_std, np.float64)
+
+    loc, log_std = loc_log_std(policy)
+    raw = loc + np.exp(log_std) * z
+    old_lp = jax.vmap(program.policy(policy).dist)(obs).log_prob(jnp.asarray(raw, jnp.float32))
+    batch = PPOBatch(obs, jnp.asarray(raw, jnp.float32), old_lp, jnp.asarray(adv, jnp.float32),
+                     jnp.zeros(n), jnp.zeros((n, 3)))
+    new_ts, m = jax.jit(lambda t: program._ppo_update(t, batch, hp, hp.learning_rate, 0.0,
+                                                      jax.random.PRNGKey(2)))(ts)
+    new_loc, new_log_std = loc_log_std(new_ts.policy)
+    # d/d(loc, log_std) of mean(A * ratio) at ratio 1 (A standardised: still +-1 here)
+    grad_loc = np.mean(adv[:, None] * z, 0) / np.exp(log_std)
+    grad_log_std = np.mean(adv[:, None] * (z ** 2 - 1), 0)
+    np.testing.assert_array_equal(np.sign(grad_loc), [1, -1, 1])
+    np.testing.assert_array_equal(np.sign(grad_log_std), [1, -1, -1])
+    np.testing.assert_array_equal(np.sign(new_loc - loc), np.sign(grad_loc))
+    np.testing.assert_array_equal(np.sign(new_log_std - log_std), np.sign(grad_log_std))
+    # small steps (about 0.012 here: 4 Adam steps of 3e-4), inside the clip range
+    assert np.all(np.abs(new_loc - loc) < 0.1) and np.all(np.abs(new_log_std - log_std) < 0.1)
+
+    def gauss_lp(lc, ls):       # the tanh Jacobian term does not depend on the policy: left out
+        return np.sum(-0.5 * ((raw - lc) / np.exp(ls)) ** 2 - ls, -1)
+
+    change = gauss_lp(new_loc, new_log_std) - gauss_lp(loc, log_std)
+    assert np.all(change[adv > 0] > 0) and np.all(change[adv < 0] < 0), change
+    assert np.all(np.isfinite(np.asarray(m["policy_loss"])))
 
 
 def test_warm_start_restores_the_source_params_exactly(norm_run, source_dir):
