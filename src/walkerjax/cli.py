@@ -296,7 +296,7 @@ def _load_train_config(args, resume: bool = False):
         if args.config:
             cfg, grid = load_config(args.config, base=cfg, with_grid=True)
         cfg = from_dict({"env": args.env}, cfg)
-        return apply_overrides(cfg, _flatten(args.overrides)), grid
+        return apply_overrides(cfg, _flatten(args.overrides) + _flag_overrides(args)), grid
 
     try:
         cfg, grid = build(TrainConfig())
@@ -305,7 +305,7 @@ def _load_train_config(args, resume: bool = False):
             saved = _resume_base(Path(out))
             cfg, grid = build(saved)
             diffs = [f"{f}={getattr(cfg, f)!r} (the run has {getattr(saved, f)!r})"
-                     for f in saved.to_dict() if f != "out_dir"
+                     for f in saved.to_dict() if f not in ("out_dir", "logger")
                      and getattr(cfg, f) != getattr(saved, f)]
             if diffs:
                 raise UsageError(f"--resume: this command's values differ from {out}/config.json: "
@@ -320,6 +320,12 @@ def _load_train_config(args, resume: bool = False):
         raise
     except (ValueError, TypeError, OSError) as e:
         raise UsageError(str(e).splitlines()[0]) from None
+
+
+def _flag_overrides(args) -> list[str]:
+    """The config fields that flags set (``--logger NAME`` is ``--set logger=NAME``), as
+    ``key=value`` pairs applied after ``--set``."""
+    return [f"logger={args.logger}"] if getattr(args, "logger", None) is not None else []
 
 
 def _resume_base(out: Path):
@@ -371,6 +377,11 @@ def _add_train(sub) -> None:
                    help="replace the run already in --out (its files are deleted first)")
     p.add_argument("--eval-episodes", type=int, default=8, help="deterministic eval episodes (0: skip)")
     p.add_argument("--video", choices=("auto", "gif", "mp4", "none"), default="auto")
+    p.add_argument("--logger", metavar="NAME", default=None,
+                   help="experiment tracking, TrainConfig.logger (same as --set logger=NAME): "
+                        "none (default), csv (metrics.csv rows after each segment), tensorboard "
+                        "(event files in OUT/tensorboard/; needs tensorboardX), wandb (needs "
+                        "wandb); a --resume may change it")
     p.set_defaults(func=cmd_train)
 
 
@@ -382,6 +393,8 @@ def cmd_train(args) -> int:
     if args.out:
         check_out_dir(args.out)
     cfg, _ = _load_train_config(args, resume=args.resume)
+    from walkerjax import loggers
+    loggers.check(cfg)              # its package is installed: before --force deletes anything
     out = Path(cfg.out_dir)
     _check_train_out(args, out)
     setup_compilation_cache()
@@ -508,8 +521,10 @@ def cmd_sweep(args) -> int:
             raise UsageError(f"--devices must be in 1..{jax.local_device_count()}")
         devices = jax.local_devices()[: args.devices]
     log(f"sweep of {n_jobs} jobs on {cfg.env}; out {cfg.out_dir}")
-    res = sweep(cfg.replace(out_dir=None), grid, devices=devices, chunk_size=args.chunk_size,
-                out_dir=cfg.out_dir)
+    if cfg.logger != "none":
+        log(f"logger={cfg.logger} is for train runs; the sweep writes sweep.csv and sweep.json")
+    res = sweep(cfg.replace(out_dir=None, logger="none"), grid, devices=devices,
+                chunk_size=args.chunk_size, out_dir=cfg.out_dir)
     if cfg.algo == "bc":   # no env steps; R^2, unlike the loss, compares across bc_loss choices
         best = max(res.rows, key=lambda r: r["bc_test_r2"])
         score = [("best BC test R^2", f"{best['bc_test_r2']:.3f}"),

@@ -39,6 +39,7 @@ _POSITIVE_INTS = ("num_envs", "rollout_length", "epochs", "minibatches", "segmen
 _BOOLS = ("state_dependent_std", "squash", "normalize_obs", "normalize_advantage",
           "normalize_reward", "bc_init", "checkpoint")
 BACKENDS = ("jax", "warp", "mujoco")   # must match walkerjax.envs.base.BACKENDS
+LOGGERS = ("none", "csv", "tensorboard", "wandb")   # experiment tracking: walkerjax.loggers
 _TRUE, _FALSE = ("true", "yes", "on", "1"), ("false", "no", "off", "0")
 
 
@@ -147,6 +148,7 @@ class TrainConfig:
     # --- output --------------------------------------------------------------------------------------
     out_dir: str | None = None
     checkpoint: bool = True                  # orbax checkpoint after each segment (needs out_dir)
+    logger: str = "none"                     # experiment tracking (walkerjax.loggers): none, csv, tensorboard, wandb
 
     # ---------------------------------------------------------------------------------------------
     def hparams(self) -> HParams:
@@ -181,7 +183,7 @@ class TrainConfig:
 
     def static_key(self) -> tuple:
         """Everything except numeric hyperparameters and the seed: equal keys share one program."""
-        skip = set(NUMERIC_FIELDS) | {"seed", "out_dir", "checkpoint"}
+        skip = set(NUMERIC_FIELDS) | {"seed", "out_dir", "checkpoint", "logger"}
         return tuple((f.name, _freeze(getattr(self, f.name))) for f in dataclasses.fields(self)
                      if f.name not in skip)
 
@@ -201,7 +203,8 @@ class TrainConfig:
         for f, options in (("env", available()), ("backend", BACKENDS), ("algo", ALGOS),
                            ("arch", sorted(ARCHITECTURES)), ("lr_schedule", LR_SCHEDULES),
                            ("ent_schedule", ENT_SCHEDULES), ("clip_schedule", CLIP_SCHEDULES),
-                           ("beta_schedule", BETA_SCHEDULES), ("bc_loss", BC_LOSSES)):
+                           ("beta_schedule", BETA_SCHEDULES), ("bc_loss", BC_LOSSES),
+                           ("logger", LOGGERS)):
             v = getattr(self, f)
             if not isinstance(v, str) or v not in options:
                 bad(f, f"choose one of {tuple(options)}")
@@ -255,6 +258,8 @@ class TrainConfig:
             bad("minibatches", f"must divide the batch num_envs*rollout_length = {self.batch_size}")
         if self.algo != "bc" and self.total_steps < self.batch_size:
             bad("total_steps", f"must be at least one iteration, num_envs*rollout_length = {self.batch_size}")
+        if self.logger in ("csv", "tensorboard") and self.out_dir is None:
+            bad("logger", "writes into the run directory: set out_dir too (the CLI's --out)")
         if self.init_from is not None:
             for f, clash in (("bc_init", self.bc_init), ("algo", self.algo == "bc")):
                 if clash:

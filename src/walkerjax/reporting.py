@@ -63,14 +63,18 @@ def _job_returns(returns) -> str:
     return "" if returns is None else "  by job: " + " ".join(f"{r:.1f}" for r in returns)
 
 
-def write_metrics_csv(path: Path, metrics: dict) -> None:
+def write_metrics_csv(path: Path, metrics: dict, *, first_iteration: int = 1,
+                      append: bool = False) -> None:
+    """Rows ``iteration, <1-D metrics>`` of per-iteration ``metrics``, numbered from
+    ``first_iteration``; ``append`` adds them to the file (no header) instead of replacing it."""
     keys = [k for k in metrics if np.ndim(metrics[k]) == 1]
     n = len(metrics[keys[0]]) if keys else 0
-    with open(path, "w", newline="") as f:
+    with open(path, "a" if append else "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["iteration"] + keys)
+        if not append:
+            w.writerow(["iteration"] + keys)
         for i in range(n):
-            w.writerow([i + 1] + [float(metrics[k][i]) for k in keys])
+            w.writerow([first_iteration + i] + [float(metrics[k][i]) for k in keys])
 
 
 def moving_mean(x, window: int) -> np.ndarray:

@@ -29,7 +29,7 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from walkerjax.config import NUMERIC_FIELDS, HParams, TrainConfig, from_dict
+from walkerjax.config import NUMERIC_FIELDS, ConfigError, HParams, TrainConfig, from_dict
 from walkerjax.reporting import ProgressPrinter, run_info
 from walkerjax.train import load_warm_start
 from walkerjax.training import Program
@@ -174,6 +174,11 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
     jobs = [all_jobs[i] for i in slice_jobs(len(all_jobs), job_slice)]
     if not jobs:
         raise ValueError(f"job_slice={job_slice} of {len(all_jobs)} jobs selects no jobs")
+    tracked = sorted({c.logger for _, c in jobs} - {"none"})
+    if tracked:
+        raise ConfigError(f"TrainConfig.logger={tracked[0]!r} is invalid for a sweep: loggers are "
+                          "for train() runs (a sweep writes sweep.csv and sweep.json); set "
+                          "logger='none'")
     if chunk_size is not None and chunk_size < 0:
         raise ValueError(f"chunk_size must be a positive integer or None, got {chunk_size!r}")
     mesh = _mesh(devices)

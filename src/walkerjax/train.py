@@ -14,7 +14,7 @@ from typing import Any, Callable
 import jax
 import numpy as np
 
-from walkerjax import checkpoint as ckpt, normalization
+from walkerjax import checkpoint as ckpt, loggers, normalization
 from walkerjax.config import ConfigError, TrainConfig, read_mapping
 from walkerjax.reporting import ProgressPrinter, run_info, write_metrics_csv
 from walkerjax.training import Program, TrainState
@@ -95,9 +95,23 @@ def train(config: TrainConfig, *, progress: bool | None = None,
     time, and "resumed from segment N of M" (default: stderr when progress lines are on). A
     resume without a checkpoint starts from scratch with a notice (the command line refuses it
     instead); a garbled checkpoint raises :class:`walkerjax.checkpoint.CheckpointError`.
+
+    ``config.logger`` (:mod:`walkerjax.loggers`: csv, tensorboard, wandb) records the config and
+    run_info at the start and each segment's per-iteration metrics when the segment ends; the
+    ``callback``'s info dict holds those as ``info["metrics"]`` too.
     """
     t_start = time.perf_counter()
     program = Program(config)
+    tracker = loggers.make(program.config)
+    try:
+        return _train(program, tracker, t_start, progress=progress, callback=callback,
+                      resume=resume, log=log)
+    finally:
+        tracker.close()
+
+
+def _train(program: Program, tracker: loggers.Logger, t_start: float, *, progress, callback,
+           resume, log) -> TrainResult:
     c = program.config
     show = (c.num_segments > 1) if progress is None else progress
     log = log or (_stderr_log if show else None)
@@ -105,15 +119,17 @@ def train(config: TrainConfig, *, progress: bool | None = None,
     key = jax.random.PRNGKey(c.seed)
     start = load_warm_start(program)
     out = Path(c.out_dir) if c.out_dir else None
+    info_at_start = run_info()
     if out:
         save_run(c, None, out)
-        (out / "run_info.json").write_text(json.dumps(run_info(), indent=2))
+        (out / "run_info.json").write_text(json.dumps(info_at_start, indent=2))
 
     init, t_init = _compile(program.init, key, hp, start, log=log,
                             name="init program" + (" (with behaviour cloning)"
                                                    if c.bc_init or c.algo == "bc" else ""))
     state, bc_metrics = init(key, hp, start)
     if c.algo == "bc":
+        tracker.start(c, info_at_start, {})
         return _finish(program, state, {}, jax.device_get(bc_metrics), t_init, float("nan"),
                        t_start, out)
 
@@ -132,6 +148,7 @@ def train(config: TrainConfig, *, progress: bool | None = None,
                 f"done); " + (f"{left} segment(s) to go" if left > 0 else "nothing left to train"))
     elif resume and log:
         log(f"no checkpoint in {out}: starting from scratch")
+    tracker.start(c, info_at_start, _concat(history))
     printer = ProgressPrinter(c.iterations * c.batch_size, enabled=show,
                               start_steps=start_segment * program.iterations_per_segment * c.batch_size)
     timed_steps, timed_seconds = 0, 0.0
@@ -148,17 +165,22 @@ def train(config: TrainConfig, *, progress: bool | None = None,
                 "env_steps": int(metrics["env_steps"][-1]),
                 "episode_return": float(metrics["episode_return"][-1]),
                 "episode_distance": float(metrics["episode_distance"][-1]),
-                "steps_per_second": steps / dt}
+                "steps_per_second": steps / dt, "metrics": metrics}
         printer.update(info)
+        tracker.log_segment(info)
         if callback is not None:
             callback(info)
         if out and c.checkpoint:
             _save_history(out, history)     # before the state: a resume takes its prefix
             ckpt.save(out, seg + 1, state)
     sps = timed_steps / timed_seconds if timed_seconds > 0 else float("nan")
-    metrics = {k: np.concatenate([h[k] for h in history]) for k in history[0]} if history else {}
-    return _finish(program, state, metrics, jax.device_get(bc_metrics), t_init + t_seg, sps,
-                   t_start, out)
+    return _finish(program, state, _concat(history), jax.device_get(bc_metrics), t_init + t_seg,
+                   sps, t_start, out, write_csv=not tracker.writes_metrics_csv)
+
+
+def _concat(history: list[dict]) -> dict:
+    """Per-segment metric dicts as one dict of per-iteration arrays ({} for none)."""
+    return {k: np.concatenate([h[k] for h in history]) for k in history[0]} if history else {}
 
 
 # The learned parts of a TrainState: a resumed checkpoint must hold finite values there.
@@ -174,7 +196,7 @@ def _save_history(out: Path, history: list[dict]) -> None:
     path = _history_path(out)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name("metrics.tmp.npz")
-    np.savez(tmp, **{k: np.concatenate([h[k] for h in history]) for k in history[0]})
+    np.savez(tmp, **_concat(history))
     tmp.replace(path)
 
 
@@ -190,7 +212,8 @@ def _load_history(out: Path, iterations: int) -> list[dict]:
     return [{k: v[:iterations] for k, v in full.items()}]
 
 
-def _finish(program, state: TrainState, metrics, bc_metrics, compile_s, sps, t_start, out):
+def _finish(program, state: TrainState, metrics, bc_metrics, compile_s, sps, t_start, out,
+            write_csv: bool = True):
     params = program.params(state)
     result = TrainResult(program.config, params, metrics, bc_metrics, compile_s, sps,
                          time.perf_counter() - t_start, program)
@@ -201,7 +224,8 @@ def _finish(program, state: TrainState, metrics, bc_metrics, compile_s, sps, t_s
         if metrics:
             summary["final_distance"] = float(metrics["episode_distance"][-1])
             summary["env_steps"] = int(metrics["env_steps"][-1])
-            write_metrics_csv(out / "metrics.csv", metrics)
+            if write_csv:         # else the csv logger wrote it, segment by segment
+                write_metrics_csv(out / "metrics.csv", metrics)
             from walkerjax.viz import learning_curve
             learning_curve(metrics, out / "learning_curve.png",
                            ys=("episode_return", "episode_distance"))
@@ -238,7 +262,7 @@ def _run_program(run_dir: Path) -> Program:
 # What train() writes into a run directory (and ``walkerjax eval`` under eval/).
 RUN_FILES = ("config.json", "run_info.json", "metrics.csv", "learning_curve.png", "result.json",
              "checkpoints", "params", "eval.json", "eval_gait.png", "eval_episode.gif",
-             "eval_episode.mp4", "eval")
+             "eval_episode.mp4", "eval", "tensorboard", "wandb")
 
 
 def run_files(out: str | Path) -> list[str]:
