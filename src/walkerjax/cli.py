@@ -282,6 +282,10 @@ def _add_config_args(p) -> None:
                    help="TrainConfig field (or env.OPTION) override, value parsed as a Python "
                         "literal (repeatable), e.g. --set total_steps=200000 learning_rate=1e-3")
     p.add_argument("--out", help="output directory (default: runs/<env>-<algo>)")
+    p.add_argument("--seed", type=int, default=None, metavar="N",
+                   help="TrainConfig.seed, the training PRNG seed (same as --set seed=N; "
+                        "default 0); in a sweep the seed of every job (a grid axis seed=... "
+                        "varies it instead)")
 
 
 def _load_train_config(args, resume: bool = False):
@@ -323,9 +327,10 @@ def _load_train_config(args, resume: bool = False):
 
 
 def _flag_overrides(args) -> list[str]:
-    """The config fields that flags set (``--logger NAME`` is ``--set logger=NAME``), as
-    ``key=value`` pairs applied after ``--set``."""
-    return [f"logger={args.logger}"] if getattr(args, "logger", None) is not None else []
+    """The config fields that flags set (``--logger NAME`` is ``--set logger=NAME``, ``--seed N``
+    is ``--set seed=N``), as ``key=value`` pairs applied after ``--set``."""
+    return [f"{field}={getattr(args, field)}" for field in ("seed", "logger")
+            if getattr(args, field, None) is not None]
 
 
 def _resume_base(out: Path):
@@ -487,6 +492,9 @@ def cmd_sweep(args) -> int:
         except ValueError as e:
             raise UsageError(f"--grid: {e}") from None
         grid[key] = values
+    if args.seed is not None and "seed" in grid:
+        raise UsageError(f"--seed {args.seed} and the grid axis seed={grid['seed']} both set the "
+                         "seed; pass one of them")
     if not grid:
         raise UsageError("no grid axes: pass --grid key=v1,v2 or a config file with a 'grid' mapping")
     from walkerjax.sweep import expand_grid, sweep
@@ -623,6 +631,9 @@ COMMANDS: list[Callable[[Any], None]] = [_add_train, _add_sweep, _add_eval, _add
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog=PROG, description="JAX legged-locomotion RL on MuJoCo MJX")
+    from walkerjax.reporting import package_version
+    parser.add_argument("--version", action="version",
+                        version=f"{PROG} {package_version(PROG) or 'unknown (not installed)'}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     for add in COMMANDS:

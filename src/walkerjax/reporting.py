@@ -4,27 +4,62 @@ from __future__ import annotations
 
 import csv
 import platform
+import subprocess
 import sys
 import time
+from importlib import metadata
 from pathlib import Path
 
 import jax
 import numpy as np
 
 
+def package_version(dist: str) -> str | None:
+    """The installed version of distribution ``dist`` (package metadata), or None."""
+    try:
+        return metadata.version(dist)
+    except metadata.PackageNotFoundError:
+        return None
+
+
+def git_commit() -> str | None:
+    """The commit of the git checkout walkerjax is imported from (``src/walkerjax`` of a clone,
+    e.g. an editable install), or None: an installed wheel, no git, or git failing."""
+    pkg = Path(__file__).resolve().parent
+    try:
+        out = subprocess.run(["git", "-C", str(pkg), "rev-parse", "--show-toplevel", "HEAD"],
+                             capture_output=True, text=True, timeout=5)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    lines = out.stdout.split()
+    if out.returncode != 0 or len(lines) != 2:
+        return None
+    top, commit = lines
+    # not the commit of some other repository that a venv with walkerjax lies in
+    return commit if (Path(top) / "src" / "walkerjax").resolve() == pkg else None
+
+
+# Distributions whose versions run_info records when they are installed.
+_VERSIONS = {"mujoco_mjx": "mujoco-mjx", "orbax_checkpoint": "orbax-checkpoint",
+             "warp_lang": "warp-lang", "mujoco_warp": "mujoco-warp"}
+
+
 def run_info() -> dict:
-    """Versions, accelerator and matmul precision, the CPU and the thread counts of the native
-    MuJoCo backend's pools built in this process (``mujoco_threads``, empty when none), recorded
-    with every result."""
+    """Versions (walkerjax's from its package metadata, its git commit when run from a checkout,
+    and those of the dependencies that are installed), accelerator and matmul precision, the CPU
+    and the thread counts of the native MuJoCo backend's pools built in this process
+    (``mujoco_threads``, empty when none), recorded with every result."""
     import equinox
     import mujoco
     import optax
 
     from walkerjax.envs.native import available_cpus, cpu_name, threads_in_use
     dev = jax.devices()[0]
+    versions = {k: v for k, dist in _VERSIONS.items() if (v := package_version(dist))}
     return {
+        "walkerjax": package_version("walkerjax"), "git_commit": git_commit(),
         "jax": jax.__version__, "mujoco": mujoco.__version__, "equinox": equinox.__version__,
-        "optax": optax.__version__, "python": platform.python_version(),
+        "optax": optax.__version__, **versions, "python": platform.python_version(),
         "backend": jax.default_backend(), "device": getattr(dev, "device_kind", str(dev)),
         "device_count": jax.device_count(),
         "matmul_precision": str(jax.config.jax_default_matmul_precision or "default"),
