@@ -402,3 +402,66 @@ def test_iterations_cover_the_budget():
             assert wanted <= cfg.iterations < wanted + cfg.iterations_per_segment
             assert 1 <= cfg.num_segments <= segments
             assert cfg.iterations == cfg.iterations_per_segment * cfg.num_segments
+
+
+# --- Brax's names ----------------------------------------------------------------------------------
+BRAX = dict(num_timesteps=("2e6", 2_000_000), unroll_length=("16", 16), discounting=("0.97", 0.97),
+            entropy_cost=("1e-2", 0.01), num_minibatches=("4", 4), num_updates_per_batch=("8", 8),
+            reward_scaling=("0.1", 0.1), clipping_epsilon=("0.3", 0.3),
+            normalize_observations=("false", False))
+
+
+def test_brax_names_set_their_fields(tmp_path):
+    from walkerjax.config import ALIASES
+    assert set(ALIASES) == set(BRAX) and set(ALIASES.values()) <= set(TrainConfig().to_dict())
+    expected = {ALIASES[k]: v for k, (_, v) in BRAX.items()}
+    by_set = apply_overrides(TrainConfig(), [f"{k}={text}" for k, (text, _) in BRAX.items()])
+    path = tmp_path / "brax.yaml"                    # YAML 1.1 reads 2e6 and 1e-2 as strings
+    path.write_text("".join(f"{k}: {text}\n" for k, (text, _) in BRAX.items()))
+    by_file = load_config(path)
+    for cfg in (by_set, by_file):
+        assert {f: getattr(cfg, f) for f in expected} == expected
+        assert cfg == TrainConfig(**expected)             # nothing else changed
+        assert "discounting" not in cfg.to_dict()        # config.json keeps the field names
+    jobs = expand_grid(TrainConfig(num_envs=16), {"discounting": [0.9, 0.99]})
+    assert [c.gamma for _, c in jobs] == [0.9, 0.99]
+    with pytest.raises(ValueError, match=r"TrainConfig\.gamma=1\.5 is invalid"):
+        from_dict({"discounting": 1.5}).validate()       # validated as the field it sets
+
+
+@pytest.mark.parametrize("alias, field", [("discounting", "gamma"), ("num_timesteps", "total_steps"),
+                                          ("normalize_observations", "normalize_obs")])
+def test_a_brax_name_and_its_field_together_is_an_error(alias, field, tmp_path):
+    import re
+    msg = f"config fields '{alias}' (Brax's name for '{field}') and '{field}' are both set"
+    with pytest.raises(ValueError, match=re.escape(msg)):
+        apply_overrides(TrainConfig(), [f"{field}=1", f"{alias}=1"])
+    path = tmp_path / "both.yaml"
+    path.write_text(f"{alias}: 1\n{field}: 1\n")
+    with pytest.raises(ValueError, match=re.escape(f"{path}: {msg}")):
+        load_config(path)
+    # a later source (--set over a file) replaces an earlier one: no clash
+    path.write_text(f"{alias}: 1\n")
+    assert getattr(apply_overrides(load_config(path), [f"{field}=0"]), field) == 0
+
+
+@pytest.mark.parametrize("key, suggested", [
+    ("num_minibatch", "minibatches"), ("discount", "gamma"), ("entropy", "ent_coef"),
+    ("clipping_eps", "clip_eps"), ("learning_rat", "learning_rate"),
+])
+def test_unknown_field_suggests_field_names_not_brax_names(key, suggested):
+    from walkerjax.config import ALIASES
+    with pytest.raises(ValueError) as err:
+        apply_overrides(TrainConfig(), [f"{key}=1"])
+    msg = str(err.value)
+    assert msg.startswith(f"unknown config field {key!r} (did you mean [") and suggested in msg
+    assert not any(f"'{a}'" in msg for a in ALIASES), msg
+
+
+@pytest.mark.parametrize("key, says", [
+    ("episode_length", "episode_seconds"), ("batch_size", "minibatches"),
+    ("n_steps", "rollout_length"), ("n_epochs", "epochs"), ("clip_range", "clip_eps"),
+])
+def test_names_that_are_not_aliases_say_what_to_set(key, says):
+    with pytest.raises(ValueError, match=rf"unknown config field '{key}' \(.*{says}"):
+        from_dict({key: 1})

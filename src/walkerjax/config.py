@@ -334,6 +334,38 @@ def _plain(v):
 
 _FIELD_TYPES = {f.name: f for f in dataclasses.fields(TrainConfig)}
 
+# Brax's PPO argument names (brax.training.agents.ppo.train, MuJoCo Playground's configs) that
+# config files, --set and grid axes accept for the TrainConfig field of the same meaning; the
+# config (config.json) keeps the field's own name. learning_rate, num_envs, gae_lambda,
+# max_grad_norm and seed are spelled alike. unroll_length is rollout_length when Brax's
+# batch_size * num_minibatches == num_envs (one unroll per env per iteration; see the README).
+# Not aliases: Brax's episode_length (env steps; TrainConfig.episode_seconds is seconds) and
+# batch_size (trajectories per minibatch; SB3's is samples per minibatch; TrainConfig.batch_size
+# is num_envs * rollout_length).
+ALIASES = {
+    "num_timesteps": "total_steps",
+    "unroll_length": "rollout_length",
+    "discounting": "gamma",
+    "entropy_cost": "ent_coef",
+    "num_minibatches": "minibatches",
+    "num_updates_per_batch": "epochs",
+    "reward_scaling": "reward_scale",
+    "clipping_epsilon": "clip_eps",
+    "normalize_observations": "normalize_obs",
+}
+# Names users know that are not fields or aliases: what the unknown-field error says instead.
+_NOT_ALIASES = {
+    "episode_length": "Brax's episode_length counts env steps; set episode_seconds (seconds) "
+                      "or leave it None for the env's own length",
+    "batch_size": "the batch is num_envs*rollout_length env steps, split into minibatches "
+                  "(SB3's batch_size, samples per minibatch, is num_envs*rollout_length/"
+                  "minibatches; Brax's, trajectories per minibatch, is num_envs/minibatches "
+                  "with one unroll per env)",
+    "n_steps": "SB3's n_steps is rollout_length (steps per env per iteration)",
+    "n_epochs": "SB3's n_epochs is epochs",
+    "clip_range": "SB3's clip_range is clip_eps",
+}
+
 
 def _coerce(name: str, value: Any) -> Any:
     """Converts a parsed value to the field's type where that is exact (YAML/CLI give lists for
@@ -373,11 +405,17 @@ def _coerce(name: str, value: Any) -> Any:
 
 
 def from_dict(d: Mapping[str, Any], base: TrainConfig | None = None) -> TrainConfig:
-    """Builds a config from a mapping; ``env.KEY`` entries (or an ``env_overrides`` dict) go to the env."""
+    """Builds a config from a mapping; ``env.KEY`` entries (or an ``env_overrides`` dict) go to
+    the env; Brax's names (:data:`ALIASES`) set their fields. The one parser of config files,
+    ``--set`` and grid points."""
     base = base or TrainConfig()
     changes: dict[str, Any] = {}
     env_over = dict(base.env_overrides)
     for key, value in d.items():
+        field = ALIASES.get(key, key)
+        if field != key and field in d:
+            raise ConfigError(f"config fields {key!r} (Brax's name for {field!r}) and {field!r} "
+                              "are both set; use one of them")
         if key.startswith("env."):
             env_over[key[4:]] = value
         elif key == "env_overrides":
@@ -385,11 +423,17 @@ def from_dict(d: Mapping[str, Any], base: TrainConfig | None = None) -> TrainCon
                 raise ConfigError(f"TrainConfig.env_overrides={value!r} is invalid: must be a "
                                   "mapping of env constructor options (env.NAME=...)")
             env_over.update(value or {})
-        elif key in _FIELD_TYPES:
-            changes[key] = _coerce(key, value)
+        elif field in _FIELD_TYPES:
+            changes[field] = _coerce(field, value)
         else:
-            close = [f for f in _FIELD_TYPES if key.split("_")[0] in f]
-            hint = f" (did you mean {close[:3]}?)" if close else ""
+            import difflib
+            word = key.split("_")[0]       # near spellings first; a Brax name suggests its field
+            near = difflib.get_close_matches(key, [*_FIELD_TYPES, *ALIASES], n=3, cutoff=0.7)
+            close = list(dict.fromkeys([ALIASES.get(f, f) for f in near]
+                                       + [f for f in _FIELD_TYPES if word in f]
+                                       + [f for a, f in ALIASES.items() if word in a]))
+            hint = (f" ({_NOT_ALIASES[key]})" if key in _NOT_ALIASES
+                    else f" (did you mean {close[:3]}?)" if close else "")
             raise ConfigError(f"unknown config field {key!r}{hint}; use env.NAME=... for env options")
     return dataclasses.replace(base, env_overrides=env_over, **changes)
 
