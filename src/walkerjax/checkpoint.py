@@ -140,19 +140,20 @@ def restore(out: Path, like: Any) -> tuple[Any, int]:
 
 
 # --- final params ----------------------------------------------------------------------------
-def save_params(out: Path, params: Any) -> Path:
-    path = (Path(out) / "params").resolve()
+def save_params(out: Path, params: Any, name: str = "params") -> Path:
+    """Writes ``params`` to ``out/name/`` (orbax, with its SHA-256 manifest)."""
+    path = (Path(out) / name).resolve()
     with ocp.StandardCheckpointer() as c:
         c.save(path, _drop_empty(params), force=True)
     write_manifest(path)
     return path
 
 
-def load_params(out: Path, like: dict) -> dict:
-    """The saved params in the structure of ``like``, a dict: only the entries the run saved (an
-    older run may lack newer ones). Raises :class:`CheckpointError` (one line naming the file)
-    when the files are garbled, do not fit ``like``, or hold non-finite values."""
-    path = (Path(out) / "params").resolve()
+def load_params(out: Path, like: dict, name: str = "params") -> dict:
+    """The params saved in ``out/name/`` in the structure of ``like``, a dict: only the entries
+    the run saved (an older run may lack newer ones). Raises :class:`CheckpointError` (one line
+    naming the file) when the files are garbled, do not fit ``like``, or hold non-finite values."""
+    path = (Path(out) / name).resolve()
     verify(path)
     error = None
     with ocp.StandardCheckpointer() as c:

@@ -431,13 +431,22 @@ def cmd_train(args) -> int:
               f"{cfg.out_dir}/metrics.csv)", file=sys.stderr, flush=True)
         return 1
     if args.eval_episodes > 0:
-        _evaluate_run(result.program, result.params, Path(cfg.out_dir), args.eval_episodes,
-                      args.video)
+        params, which = result.params, {}
+        if result.best_params is not None:      # eval_every: the best of the evaluations
+            best = max(result.evals, key=lambda e: e["mean_return"])
+            params, which = result.best_params, {"params": "best_params",
+                                                 "best_segment": best["segment"]}
+            log(f"evaluating best_params/, the best policy evaluated during training (after "
+                f"segment {best['segment']} of {cfg.num_segments}); the final one is in params/")
+        _evaluate_run(result.program, params, Path(cfg.out_dir), args.eval_episodes, args.video,
+                      extra=which)
     return 0
 
 
-def _evaluate_run(program, params, out: Path, episodes: int, video: str, seed: int = 1) -> dict:
-    """Evaluates ``params`` and writes eval.json, eval_gait.png and the video into ``out``."""
+def _evaluate_run(program, params, out: Path, episodes: int, video: str, seed: int = 1,
+                  extra: dict | None = None) -> dict:
+    """Evaluates ``params`` and writes eval.json (with ``extra``: which params they are),
+    eval_gait.png and the video into ``out``."""
     from walkerjax import evaluation, viz
     cfg = program.config
     policy = program.policy_fn(params)
@@ -446,7 +455,7 @@ def _evaluate_run(program, params, out: Path, episodes: int, video: str, seed: i
                                         env_overrides=dict(cfg.env_overrides), record_qpos=True,
                                         episode_seconds=cfg.episode_seconds, log=log)
     result = _summary_entries(summary)
-    result.update(seed=seed)
+    result.update(seed=seed, **(extra or {}))
     if summary.get("nonfinite_rate", 0) > 0:
         result["nonfinite_rate"] = summary["nonfinite_rate"]
         log(f"the policy output NaN or inf in {summary['nonfinite_rate']:.0%} of the episodes; "
@@ -562,9 +571,13 @@ def _add_eval(sub) -> None:
                    help="subdirectory of RUN_DIR/eval/ to write (default: the date and time, "
                         "e.g. 20261215-142501)")
     p.add_argument("--force", action="store_true", help="overwrite RUN_DIR/eval/NAME/ if it exists")
-    p.add_argument("--checkpoint", action="store_true",
-                   help="evaluate the latest training checkpoint instead of the final params (a "
-                        "run still training, or interrupted)")
+    which = p.add_mutually_exclusive_group()
+    which.add_argument("--checkpoint", action="store_true",
+                       help="evaluate the latest training checkpoint instead of the final params "
+                            "(a run still training, or interrupted)")
+    which.add_argument("--best", action="store_true",
+                       help="evaluate best_params/, the best policy of the evaluations during "
+                            "training (a run trained with eval_every > 0)")
     p.add_argument("--video", choices=("auto", "gif", "mp4", "none"), default="auto")
     p.set_defaults(func=cmd_eval)
 
@@ -598,16 +611,24 @@ def cmd_eval(args) -> int:
                                 or not (run_dir / "params").is_dir()):
         raise NoRunError(f"{run_dir} holds no finished run (config.json and params/); "
                          "--checkpoint evaluates the latest checkpoint of an unfinished one")
+    from walkerjax.best_on_eval import BEST_DIR
+    if args.best and not (run_dir / BEST_DIR).is_dir():
+        raise UsageError(f"{run_dir} has no {BEST_DIR}/: only a run trained with eval_every > 0 "
+                         "keeps its best policy")
     if (run_dir / "config.json").is_file():
         read_run_config(run_dir).check_env()
     out = _eval_out(run_dir, args.name, args.force)
     setup_compilation_cache()
+    extra = {}
     if args.checkpoint:
         program, params, segment = load_checkpoint(run_dir)
         log(f"evaluating the checkpoint after segment {segment} of {program.config.num_segments}")
+        extra = {"params": "checkpoint", "segment": segment}
     else:
-        program, params = load_run(run_dir)
-    _evaluate_run(program, params, out, args.episodes, args.video, args.seed)
+        program, params = load_run(run_dir, BEST_DIR if args.best else "params")
+        if args.best:
+            extra = {"params": BEST_DIR}
+    _evaluate_run(program, params, out, args.episodes, args.video, args.seed, extra=extra)
     return 0
 
 

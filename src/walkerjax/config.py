@@ -35,7 +35,8 @@ BETA_SCHEDULES = ("linear", "exponential")
 
 
 _POSITIVE_INTS = ("num_envs", "rollout_length", "epochs", "minibatches", "segments", "cg_iters",
-                  "max_backtracks", "bc_epochs", "bc_batch_size", "total_steps", "bc_steps")
+                  "max_backtracks", "bc_epochs", "bc_batch_size", "total_steps", "bc_steps",
+                  "eval_episodes")
 _BOOLS = ("state_dependent_std", "squash", "normalize_obs", "normalize_advantage",
           "normalize_reward", "bc_init", "checkpoint")
 BACKENDS = ("jax", "warp", "mujoco")   # must match walkerjax.envs.base.BACKENDS
@@ -149,6 +150,8 @@ class TrainConfig:
     out_dir: str | None = None
     checkpoint: bool = True                  # orbax checkpoint after each segment (needs out_dir)
     logger: str = "none"                     # experiment tracking (walkerjax.loggers): none, csv, tensorboard, wandb
+    eval_every: int = 0                      # deterministic evaluation every N segments, best kept (walkerjax.best_on_eval); 0: none
+    eval_episodes: int = 8                   # episodes per evaluation during training
 
     # ---------------------------------------------------------------------------------------------
     def hparams(self) -> HParams:
@@ -183,7 +186,8 @@ class TrainConfig:
 
     def static_key(self) -> tuple:
         """Everything except numeric hyperparameters and the seed: equal keys share one program."""
-        skip = set(NUMERIC_FIELDS) | {"seed", "out_dir", "checkpoint", "logger"}
+        skip = set(NUMERIC_FIELDS) | {"seed", "out_dir", "checkpoint", "logger", "eval_every",
+                                      "eval_episodes"}
         return tuple((f.name, _freeze(getattr(self, f.name))) for f in dataclasses.fields(self)
                      if f.name not in skip)
 
@@ -211,6 +215,8 @@ class TrainConfig:
         for f in _POSITIVE_INTS:
             if not _is_int(getattr(self, f)) or getattr(self, f) < 1:
                 bad(f, "must be a positive integer")
+        if not _is_int(self.eval_every) or self.eval_every < 0:
+            bad("eval_every", "must be an integer >= 0 (segments between evaluations; 0: none)")
         if not _is_int(self.seed) or not 0 <= self.seed < 2 ** 32:
             bad("seed", "must be an integer in [0, 2**32)")
         for f in _BOOLS:

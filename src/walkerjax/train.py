@@ -15,6 +15,7 @@ import jax
 import numpy as np
 
 from walkerjax import checkpoint as ckpt, loggers, normalization
+from walkerjax.best_on_eval import BestOnEval
 from walkerjax.config import ConfigError, TrainConfig, read_mapping
 from walkerjax.reporting import ProgressPrinter, run_info, write_metrics_csv
 from walkerjax.training import Program, TrainState
@@ -30,7 +31,9 @@ class TrainResult:
     losses, ...); ``bc_metrics`` the behaviour-cloning
     curves and held-out R^2 when BC ran. ``compile_seconds`` is the ahead-of-time compile time of
     the init and segment programs; ``steps_per_second`` the steady-state env steps per second
-    (segments after the first, wall clock, compile excluded).
+    (segments after the first, wall clock, compile excluded). With ``config.eval_every``,
+    ``evals`` lists the evaluations during training and ``best_params`` is the best of them
+    (:mod:`walkerjax.best_on_eval`); ``params`` stays the final policy.
     """
 
     config: TrainConfig
@@ -41,6 +44,8 @@ class TrainResult:
     steps_per_second: float
     wall_seconds: float
     program: Program = dataclasses.field(repr=False)
+    evals: list[dict] = dataclasses.field(default_factory=list)   # eval_every > 0: each evaluation
+    best_params: dict | None = None                              # ... and the best policy's params
 
     def policy_fn(self) -> Callable:
         """Deterministic policy ``state -> action`` for :func:`walkerjax.evaluation.evaluate`."""
@@ -149,6 +154,10 @@ def _train(program: Program, tracker: loggers.Logger, t_start: float, *, progres
     elif resume and log:
         log(f"no checkpoint in {out}: starting from scratch")
     tracker.start(c, info_at_start, _concat(history))
+    keeper = BestOnEval(program, out, log, resume_segment=start_segment)
+    if keeper.due(start_segment):
+        keeper(start_segment, start_segment * program.iterations_per_segment * c.batch_size,
+               jax.device_get(program.params(state)))
     printer = ProgressPrinter(c.iterations * c.batch_size, enabled=show,
                               start_steps=start_segment * program.iterations_per_segment * c.batch_size)
     timed_steps, timed_seconds = 0, 0.0
@@ -173,9 +182,14 @@ def _train(program: Program, tracker: loggers.Logger, t_start: float, *, progres
         if out and c.checkpoint:
             _save_history(out, history)     # before the state: a resume takes its prefix
             ckpt.save(out, seg + 1, state)
+        if keeper.due(seg + 1):             # after the checkpoint: a resume never repeats it
+            keeper(seg + 1, info["env_steps"], jax.device_get(program.params(state)))
     sps = timed_steps / timed_seconds if timed_seconds > 0 else float("nan")
-    return _finish(program, state, _concat(history), jax.device_get(bc_metrics), t_init + t_seg,
-                   sps, t_start, out, write_csv=not tracker.writes_metrics_csv)
+    result = _finish(program, state, _concat(history), jax.device_get(bc_metrics), t_init + t_seg,
+                     sps, t_start, out, write_csv=not tracker.writes_metrics_csv)
+    result.evals = keeper.evals
+    result.best_params = keeper.best_params(lambda name: _load_params(program, out, name))
+    return result
 
 
 def _concat(history: list[dict]) -> dict:
@@ -262,7 +276,7 @@ def _run_program(run_dir: Path) -> Program:
 # What train() writes into a run directory (and ``walkerjax eval`` under eval/).
 RUN_FILES = ("config.json", "run_info.json", "metrics.csv", "learning_curve.png", "result.json",
              "checkpoints", "params", "eval.json", "eval_gait.png", "eval_episode.gif",
-             "eval_episode.mp4", "eval", "tensorboard", "wandb")
+             "eval_episode.mp4", "eval", "tensorboard", "wandb", "best_params", "evals.json")
 
 
 def run_files(out: str | Path) -> list[str]:
@@ -283,9 +297,9 @@ def remove_run(out: str | Path) -> list[str]:
     return gone
 
 
-def _load_params(program: Program, run_dir: Path) -> dict:
+def _load_params(program: Program, run_dir: Path, name: str = "params") -> dict:
     state, _ = jax.eval_shape(program.init, jax.random.PRNGKey(0), program.config.hparams())
-    params = ckpt.load_params(run_dir, program.params(state))
+    params = ckpt.load_params(run_dir, program.params(state), name)
     params.setdefault("reward_stats", normalization.init(1))   # runs saved before reward stats
     return params
 
@@ -302,11 +316,12 @@ def save_run(config: TrainConfig, params: dict | None, out: str | Path) -> Path:
     return out
 
 
-def load_run(run_dir: str | Path) -> tuple[Program, dict]:
+def load_run(run_dir: str | Path, name: str = "params") -> tuple[Program, dict]:
     """The program and final parameters (:data:`walkerjax.training.PARAM_KEYS`) of a finished
-    ``train`` run directory."""
+    ``train`` run directory; ``name="best_params"``: its best-on-eval policy instead
+    (:mod:`walkerjax.best_on_eval`)."""
     program = _run_program(Path(run_dir))
-    return program, _load_params(program, Path(run_dir))
+    return program, _load_params(program, Path(run_dir), name)
 
 
 def load_checkpoint(run_dir: str | Path) -> tuple[Program, dict, int]:
