@@ -117,6 +117,27 @@ def test_eval_checkpoint_of_an_unfinished_run(train_dir, tmp_path, capsys):
         assert math.isclose(after[k], final[k], rel_tol=1e-6, abs_tol=1e-9), k
 
 
+def test_interrupted_saves_are_passed_over(train_dir, tmp_path, capsys):
+    """A kill during a checkpoint save leaves orbax's temporary directory, or a segment directory
+    without its commit marker: both are skipped, and the last complete save is the latest."""
+    from walkerjax import checkpoint as ckpt
+    run = tmp_path / "killed"
+    shutil.copytree(train_dir, run)
+    d = run / "checkpoints"
+    (d / "segment_00003.orbax-checkpoint-tmp-1734").mkdir()
+    (d / "segment_00003.orbax-checkpoint-tmp-1734" / "_METADATA").write_text("{")
+    partial = d / "segment_00004"
+    shutil.copytree(d / "segment_00002", partial)
+    for name in ("commit_success.txt", ckpt.MANIFEST):
+        (partial / name).unlink()
+    assert ckpt.latest(run) == (d / "segment_00002").resolve()
+    assert main(["eval", str(run), "--checkpoint", "--episodes", "1", "--video", "none",
+                 "--name", "killed"]) == 0
+    assert "checkpoint after segment 2 of 2" in capsys.readouterr().out
+    (partial / "commit_success.txt").write_text("")      # orbax committed, manifest not yet written
+    assert ckpt.latest(run) == partial.resolve()
+
+
 def test_train_resume_of_a_finished_run(train_dir, capsys):
     before = json.loads((train_dir / "result.json").read_text())
     argv = ["train", "passive_walker", "--out", str(train_dir), "--resume", "--eval-episodes", "0"]

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -111,15 +113,29 @@ def save(out: Path, segment: int, state: Any) -> None:
     with ocp.StandardCheckpointer() as c:
         c.save(path, _drop_empty(state), force=True)
     write_manifest(path)
-    for old in d.glob("segment_*"):
+    for old in d.glob("segment_*"):     # older saves, and leftovers of interrupted ones
         if old != path and old.is_dir():
-            import shutil
             shutil.rmtree(old, ignore_errors=True)
 
 
+_SEGMENT = re.compile(r"segment_(\d+)")
+
+
+def complete(path: Path) -> bool:
+    """Whether ``path`` is a finished save: orbax committed it (``commit_success.txt``, written
+    last, or the manifest written after it). Orbax's temporary ``*.orbax-checkpoint-tmp-*``
+    directories and saves cut off by a crash or kill are not."""
+    return (path / MANIFEST).is_file() or (path / "commit_success.txt").is_file()
+
+
 def latest(out: Path) -> Path | None:
-    paths = sorted(p for p in _dir(out).glob("segment_*") if p.is_dir()) if _dir(out).exists() else []
-    return paths[-1] if paths else None
+    """The newest complete ``checkpoints/segment_NNNNN/`` (:func:`complete`), or None; a save that
+    a kill interrupted is passed over, so a resume starts from the one before it."""
+    d = _dir(out)
+    if not d.is_dir():
+        return None
+    paths = [p for p in d.iterdir() if p.is_dir() and _SEGMENT.fullmatch(p.name) and complete(p)]
+    return max(paths, key=lambda p: int(_SEGMENT.fullmatch(p.name).group(1)), default=None)
 
 
 def restore(out: Path, like: Any) -> tuple[Any, int]:
