@@ -540,7 +540,9 @@ def cmd_sweep(args) -> int:
     log(f"sweep of {n_jobs} jobs on {cfg.env}; out {cfg.out_dir}")
     if cfg.logger != "none":
         log(f"logger={cfg.logger} is for train runs; the sweep writes sweep.csv and sweep.json")
-    res = sweep(cfg.replace(out_dir=None, logger="none"), grid, devices=devices,
+    if cfg.eval_every:
+        log(f"eval_every={cfg.eval_every} is for train runs; the sweep reports final returns")
+    res = sweep(cfg.replace(out_dir=None, logger="none", eval_every=0), grid, devices=devices,
                 chunk_size=args.chunk_size, out_dir=cfg.out_dir)
     if cfg.algo == "bc":   # no env steps; R^2, unlike the loss, compares across bc_loss choices
         best = max(res.rows, key=lambda r: r["bc_test_r2"])

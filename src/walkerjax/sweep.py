@@ -179,6 +179,10 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
         raise ConfigError(f"TrainConfig.logger={tracked[0]!r} is invalid for a sweep: loggers are "
                           "for train() runs (a sweep writes sweep.csv and sweep.json); set "
                           "logger='none'")
+    if any(c.eval_every for _, c in jobs):
+        raise ConfigError("TrainConfig.eval_every is invalid for a sweep: best-on-eval is for "
+                          "train() runs (keep_params=True returns each job's final params); set "
+                          "eval_every=0")
     if chunk_size is not None and chunk_size < 0:
         raise ValueError(f"chunk_size must be a positive integer or None, got {chunk_size!r}")
     mesh = _mesh(devices)
