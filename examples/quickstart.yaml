@@ -1,9 +1,11 @@
 # The README's main job: BC-seeded PPO on the passive walker, small enough for 2 CPU cores.
-# Chosen to walk across seeds (issue 13): in one walkerjax.sweep, seeds 0-9 all walk 16.8-17.3 m
-# with no falls in the deterministic evaluation; the unbatched `walkerjax train` walked with seeds 1
-# and 2 but fell with seed 0 (README). Against the earlier settings (beta decaying to 0 at half of 1M
-# steps, (64, 64) policy, sigma 0.1: 2 seeds of 5 fell) what helped is a constant, strong imitation
-# term on the states PPO visits, and a policy that fits the FSM's switches better.
+# Chosen to walk on every seed (issue 13): with `walkerjax train --seed 0..4` every run's report
+# walks 16.7-17.0 m with no falls (README). PPO at this learning rate can still break a walking
+# clone for a while (seeds 0 and 4) or mend a falling one (seed 1); the evaluations during training
+# (eval_every) keep the best policy. What helped against the first settings (beta decaying to 0
+# at half of 1M steps, (64, 64) policy, sigma 0.1, lr 1e-4): a constant, strong imitation term on
+# the states PPO visits, a policy that fits the FSM's switches better, a smaller learning rate, and
+# best-on-eval.
 env: passive_walker
 algo: ppo
 bc_init: true          # behaviour cloning on FSM expert data first
@@ -17,7 +19,9 @@ num_envs: 64
 rollout_length: 32
 epochs: 4
 minibatches: 8
-learning_rate: 1.0e-4
+learning_rate: 3.0e-5      # 1e-4 broke the cloned gait within 100k steps on seed 0 (unbatched)
 gamma: 0.999           # a 5 s horizon at 200 Hz; with 0.99 (0.5 s) a fall is hardly seen coming
 init_std: 0.05         # explore close to the cloned gait
 segments: 10
+eval_every: 2          # deterministic evaluation every 2 segments (and before PPO): the best is kept
+eval_episodes: 16      # in best_params/, and the run's final report evaluates it
