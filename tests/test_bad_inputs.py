@@ -136,8 +136,9 @@ def _fake_run(path, cfg=TINY, checkpoint=False, evals=()):
     path.mkdir()
     (path / "config.json").write_text(json.dumps(cfg.replace(out_dir=str(path)).to_dict()))
     (path / "params").mkdir()
-    if checkpoint:
+    if checkpoint:                   # a committed save as orbax leaves it (its marker file)
         (path / "checkpoints" / "segment_00001").mkdir(parents=True)
+        (path / "checkpoints" / "segment_00001" / "commit_success.txt").write_text("")
     for name in evals:
         (path / "eval" / name).mkdir(parents=True)
         (path / "eval" / name / "eval.json").write_text("{}")
