@@ -26,6 +26,11 @@ EVALS_FILE = "evals.json"
 _KEYS = ("mean_return", "std_return", "mean_distance", "fall_rate")
 
 
+def best_of(evals: list[dict]) -> dict | None:
+    """The evaluation with the highest mean return (the earliest of equals), or None."""
+    return max(evals, key=lambda e: e["mean_return"], default=None)
+
+
 class BestOnEval:
     """The evaluations of one run and its best params (``None`` until one is better than all
     before it in this process; :meth:`best_params` loads an earlier best from disk)."""
@@ -52,8 +57,7 @@ class BestOnEval:
 
     @property
     def best(self) -> dict | None:
-        """The evaluation with the highest mean return (the earliest of equals), or None."""
-        return max(self.evals, key=lambda e: e["mean_return"], default=None)
+        return best_of(self.evals)
 
     def __call__(self, segment: int, env_steps: int, params: dict) -> dict:
         c = self.program.config

@@ -101,13 +101,11 @@ def setup_compilation_cache() -> None:
 def environment_info() -> dict[str, Any]:
     import jax
     import mujoco
+    from walkerjax.reporting import package_version
     info = {"jax_version": jax.__version__, "mujoco_version": mujoco.__version__}
-    try:
-        from importlib.metadata import version
-        info["mujoco_mjx_version"] = version("mujoco-mjx")
-        info["walkerjax_version"] = version("walkerjax")
-    except Exception:  # noqa: BLE001 - metadata is optional (source checkout)
-        pass
+    for key, dist in (("mujoco_mjx_version", "mujoco-mjx"), ("walkerjax_version", "walkerjax")):
+        if (v := package_version(dist)) is not None:       # None: not installed (a source tree)
+            info[key] = v
     dev = jax.devices()[0]
     kind = str(getattr(dev, "device_kind", dev.platform))
     info["device"] = dev.platform if kind.lower() == dev.platform else f"{dev.platform} ({kind})"
@@ -433,7 +431,8 @@ def cmd_train(args) -> int:
     if args.eval_episodes > 0:
         params, which = result.params, {}
         if result.best_params is not None:      # eval_every: the best of the evaluations
-            best = max(result.evals, key=lambda e: e["mean_return"])
+            from walkerjax.best_on_eval import best_of
+            best = best_of(result.evals)
             params, which = result.best_params, {"params": "best_params",
                                                  "best_segment": best["segment"]}
             log(f"evaluating best_params/, the best policy evaluated during training (after "
