@@ -24,7 +24,7 @@ import optax
 from walkerjax import normalization
 from walkerjax.algos import bc as bc_lib
 from walkerjax.algos.gae import gae
-from walkerjax.algos.ppo import PPOBatch, ppo_loss
+from walkerjax.algos.ppo import PPOBatch, ppo_loss, standardize, weighted_mean
 from walkerjax.algos.trpo import trpo_step
 from walkerjax.config import HParams, TrainConfig
 from walkerjax.envs import make_env
@@ -60,6 +60,7 @@ class Transition(NamedTuple):
     done: jax.Array
     expert_action: jax.Array
     completed: dict
+    nonfinite: jax.Array           # 1 where the step diverged and the env was reset (no learning)
 
 
 def schedule(kind: str, start, end, progress):
@@ -90,8 +91,9 @@ def sgd_epoch(params, opt_state, tx, loss_fn, data, key, minibatches: int):
 
     Samples are shuffled and split into ``minibatches`` equal minibatches (a remainder is dropped);
     ``loss_fn(params, minibatch, key) -> (loss, metrics)``. Returns the new params and optimiser
-    state and the metrics stacked over minibatches. PPO, TRPO's value regression and behaviour
-    cloning all train through this loop.
+    state, the metrics stacked over minibatches and the number of skipped steps (a step whose
+    gradient holds NaN or inf leaves params and optimiser state as they were, so neither can turn
+    non-finite). PPO, TRPO's value regression and behaviour cloning all train through this loop.
     """
     n = jax.tree.leaves(data)[0].shape[0]
     size = n // minibatches
@@ -103,12 +105,15 @@ def sgd_epoch(params, opt_state, tx, loss_fn, data, key, minibatches: int):
         i, k = inp
         mb = jax.tree.map(lambda x: x[i], data)
         (_, metrics), grads = jax.value_and_grad(loss_fn, has_aux=True)(params, mb, k)
-        updates, opt_state = tx.update(grads, opt_state, params)
-        return (optax.apply_updates(params, updates), opt_state), metrics
+        updates, new_opt_state = tx.update(grads, opt_state, params)
+        finite = jnp.stack([jnp.all(jnp.isfinite(g)) for g in jax.tree.leaves(grads)]).all()
+        keep = lambda new, old: jax.tree.map(lambda a, b: jnp.where(finite, a, b), new, old)
+        params = keep(optax.apply_updates(params, updates), params)
+        return (params, keep(new_opt_state, opt_state)), (metrics, 1.0 - finite.astype(jnp.float32))
 
-    (params, opt_state), metrics = jax.lax.scan(
+    (params, opt_state), (metrics, skipped) = jax.lax.scan(
         step, (params, opt_state), (idx, jax.random.split(k_loss, minibatches)))
-    return params, opt_state, metrics
+    return params, opt_state, metrics, jnp.sum(skipped)
 
 
 class Program:
@@ -228,7 +233,8 @@ class Program:
             return loss, loss
 
         def epoch(carry, k):
-            params, opt_state, losses = sgd_epoch(*carry, tx, loss_fn, (x_train, y_train), k, n_batches)
+            params, opt_state, losses, _ = sgd_epoch(*carry, tx, loss_fn, (x_train, y_train), k,
+                                                     n_batches)
             return (params, opt_state), (jnp.mean(losses), loss_fn(params, (x_test, y_test), k)[0])
 
         (params, _), (train_loss, test_loss) = jax.lax.scan(
@@ -261,7 +267,8 @@ class Program:
                 value=jax.vmap(value)(obs),
                 next_value=jax.vmap(value)(norm(nxt.info["terminal_obs"])),
                 reward=nxt.reward, termination=nxt.done * (1.0 - trunc), done=nxt.done,
-                expert_action=expert_action, completed=nxt.info["completed"])
+                expert_action=expert_action, completed=nxt.info["completed"],
+                nonfinite=nxt.info["nonfinite"])
             return nxt, tr
 
         key, k_roll = jax.random.split(ts.key)
@@ -269,10 +276,11 @@ class Program:
         return ts._replace(env_state=env_state, key=key), traj
 
     def _episode_stats(self, ts: TrainState, traj: Transition) -> dict:
-        n = jnp.sum(traj.done)
+        ended = traj.done * (1.0 - traj.nonfinite)      # a diverged episode has no statistics
+        n = jnp.sum(ended)
         out = {}
         for k, prev in ts.episode.items():
-            mean = jnp.sum(traj.completed[k] * traj.done) / jnp.maximum(n, 1.0)
+            mean = jnp.sum(traj.completed[k] * ended) / jnp.maximum(n, 1.0)
             out[k] = jnp.where(n > 0, mean, prev)
         return out
 
@@ -285,11 +293,12 @@ class Program:
             reward_stats, returns, reward = normalization.normalize_rewards(
                 ts.reward_stats, ts.returns, traj.reward, traj.done, hp.gamma, hp.reward_clip)
             ts = ts._replace(reward_stats=reward_stats, returns=returns)
+        valid = 1.0 - traj.nonfinite
         adv, target = gae(reward * hp.reward_scale, traj.value, traj.next_value,
-                          traj.termination, traj.done, hp.gamma, hp.gae_lambda)
+                          traj.termination, traj.done, hp.gamma, hp.gae_lambda, valid=valid)
         flat = lambda x: x.reshape((-1,) + x.shape[2:])
         batch = PPOBatch(flat(traj.obs), flat(traj.raw_action), flat(traj.log_prob), flat(adv),
-                         flat(target), flat(traj.expert_action))
+                         flat(target), flat(traj.expert_action), flat(valid))
         key, k_upd = jax.random.split(ts.key)
         lr = schedule(c.lr_schedule, hp.learning_rate, 0.0, progress)
         if c.algo == "trpo":
@@ -304,7 +313,8 @@ class Program:
                        episode_return=episode["return"], episode_length=episode["length"],
                        episode_distance=episode["distance"],
                        rollout_reward=jnp.mean(traj.reward), learning_rate=lr,
-                       episodes_completed=jnp.sum(traj.done))
+                       episodes_completed=jnp.sum(traj.done),
+                       nonfinite_resets=jnp.sum(traj.nonfinite))
         if c.normalize_reward:
             metrics["return_std"] = jnp.sqrt(ts.reward_stats.var[0])
         return ts, metrics
@@ -331,20 +341,22 @@ class Program:
                             normalize_advantage=c.normalize_advantage)
 
         def epoch(carry, k):
-            params, opt_state, m = sgd_epoch(*carry, tx, loss_fn, batch, k, c.minibatches)
-            return (params, opt_state), m
+            params, opt_state, m, skipped = sgd_epoch(*carry, tx, loss_fn, batch, k, c.minibatches)
+            return (params, opt_state), (m, skipped)
 
-        (params, opt_state), m = jax.lax.scan(epoch, ((ts.policy, ts.value), ts.opt_state),
-                                              jax.random.split(key, c.epochs))
+        (params, opt_state), (m, skipped) = jax.lax.scan(
+            epoch, ((ts.policy, ts.value), ts.opt_state), jax.random.split(key, c.epochs))
         metrics = jax.tree.map(jnp.mean, m)
-        metrics.update(imitation_weight=beta, ent_coef=ent, clip_eps=clip)
+        metrics.update(imitation_weight=beta, ent_coef=ent, clip_eps=clip,
+                       skipped_updates=jnp.sum(skipped))
         return ts._replace(policy=params[0], value=params[1], opt_state=opt_state), metrics
 
     def _trpo_update(self, ts, batch: PPOBatch, hp, lr, key):
         c = self.config
         adv = batch.advantage
         if c.normalize_advantage:
-            adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+            adv = standardize(adv, batch.weight)
+        adv = adv * batch.weight            # a diverged step pushes the policy nowhere
         new_policy, tm = trpo_step(self.policy(ts.policy), batch.obs, batch.raw_action,
                                    batch.log_prob, adv, max_kl=hp.max_kl, damping=hp.cg_damping,
                                    cg_iters=c.cg_iters, backtrack_coef=hp.backtrack_coef,
@@ -352,19 +364,19 @@ class Program:
         tx = _adam(hp.max_grad_norm, lr)
 
         def value_loss(params, mb, _key):
-            obs, target = mb
-            loss = 0.5 * jnp.mean((jax.vmap(self.value(params))(obs) - target) ** 2)
+            obs, target, weight = mb
+            loss = 0.5 * weighted_mean((jax.vmap(self.value(params))(obs) - target) ** 2, weight)
             return loss, loss
 
         def epoch(carry, k):
-            params, opt_state, losses = sgd_epoch(*carry, tx, value_loss, (batch.obs, batch.target),
-                                                  k, c.minibatches)
-            return (params, opt_state), losses
+            params, opt_state, losses, skipped = sgd_epoch(
+                *carry, tx, value_loss, (batch.obs, batch.target, batch.weight), k, c.minibatches)
+            return (params, opt_state), (losses, skipped)
 
-        (value, opt_state), losses = jax.lax.scan(epoch, (ts.value, ts.opt_state),
-                                                  jax.random.split(key, c.epochs))
+        (value, opt_state), (losses, skipped) = jax.lax.scan(
+            epoch, (ts.value, ts.opt_state), jax.random.split(key, c.epochs))
         metrics = {k: tm[k] for k in ("kl", "accepted", "backtracks", "improvement", "cg_residual")}
-        metrics["value_loss"] = jnp.mean(losses)
+        metrics.update(value_loss=jnp.mean(losses), skipped_updates=jnp.sum(skipped))
         return ts._replace(policy=eqx.filter(new_policy, eqx.is_array), value=value,
                            opt_state=opt_state), metrics
 

@@ -14,6 +14,7 @@ def gae(
     dones: jax.Array,
     gamma: float | jax.Array,
     lam: float | jax.Array,
+    valid: jax.Array | None = None,
 ) -> tuple[jax.Array, jax.Array]:
     """Advantages and value targets for arrays of shape ``(T, ...)``.
 
@@ -26,6 +27,9 @@ def gae(
       dones: 1 at any episode boundary (termination or truncation); the
         advantage recursion does not cross it.
       gamma, lam: discount and GAE lambda; may be traced scalars.
+      valid: 0 at a step that must not be learned from (its physics diverged; it is also a
+        ``done``): its advantage is 0 and the step before bootstraps from ``V(s_t)``, as at a
+        time-out. None: every step is valid.
 
     Returns:
       ``(advantages, returns)`` with ``returns = advantages + values``.
@@ -33,6 +37,8 @@ def gae(
     not_term = 1.0 - terminations.astype(rewards.dtype)
     not_done = 1.0 - dones.astype(rewards.dtype)
     deltas = rewards + gamma * not_term * next_values - values
+    if valid is not None:
+        deltas = jnp.where(valid > 0, deltas, 0.0)
 
     def step(next_adv, inputs):
         delta, cont = inputs

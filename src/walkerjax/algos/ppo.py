@@ -21,6 +21,30 @@ class PPOBatch(NamedTuple):
     advantage: jax.Array
     target: jax.Array  # value target
     expert_action: jax.Array  # env-space expert action (zeros when unused)
+    weight: jax.Array | None = None  # 0 for samples left out (a diverged env step); None: all in
+
+
+def weighted_mean(x: jax.Array, weight: jax.Array | None = None) -> jax.Array:
+    """Mean of the per-sample ``x`` over the samples whose ``weight`` is 1 (all when None).
+
+    Exactly ``jnp.mean(x)`` when every weight is 1, so a run without left-out samples is the
+    same bit for bit as one without weights.
+    """
+    if weight is None:
+        return jnp.mean(x)
+    inside = weight > 0
+    masked = jnp.sum(jnp.where(inside, x, 0.0)) / jnp.maximum(jnp.sum(inside), 1)
+    return jnp.where(jnp.all(inside), jnp.mean(x), masked)
+
+
+def standardize(adv: jax.Array, weight: jax.Array | None = None) -> jax.Array:
+    """``(adv - mean) / (std + 1e-8)`` with the mean and std of the weighted-in samples."""
+    plain = (adv - jnp.mean(adv)) / (jnp.std(adv) + _ADV_EPS)
+    if weight is None:
+        return plain
+    mean = weighted_mean(adv, weight)
+    std = jnp.sqrt(weighted_mean((adv - mean) ** 2, weight))
+    return jnp.where(jnp.all(weight > 0), plain, (adv - mean) / (std + _ADV_EPS))
 
 
 def ppo_loss(
@@ -42,28 +66,30 @@ def ppo_loss(
     squared distance between the deterministic action ``dist.mode()`` and
     ``batch.expert_action``. Coefficients may be traced scalars;
     ``normalize_advantage`` (standardise advantages within the minibatch) must
-    be a Python bool. Entropy sample ``i`` uses ``jax.random.split(key, B)[i]``.
+    be a Python bool. Entropy sample ``i`` uses ``jax.random.split(key, B)[i]``. Every mean is
+    over the samples ``batch.weight`` keeps (:func:`weighted_mean`).
     """
+    w = batch.weight
     dist = jax.vmap(policy.dist)(batch.obs)
     log_ratio = dist.log_prob(batch.raw_action) - batch.log_prob
     ratio = jnp.exp(log_ratio)
 
     adv = batch.advantage
     if normalize_advantage:
-        adv = (adv - jnp.mean(adv)) / (jnp.std(adv) + _ADV_EPS)
+        adv = standardize(adv, w)
     surrogate = jnp.minimum(
         ratio * adv, jnp.clip(ratio, 1.0 - clip_eps, 1.0 + clip_eps) * adv
     )
-    policy_loss = -jnp.mean(surrogate)
+    policy_loss = -weighted_mean(surrogate, w)
 
     values = jax.vmap(value_net)(batch.obs)
-    value_loss = 0.5 * jnp.mean((values - batch.target) ** 2)
+    value_loss = 0.5 * weighted_mean((values - batch.target) ** 2, w)
 
     keys = jax.random.split(key, batch.obs.shape[0])
-    entropy = jnp.mean(jax.vmap(Distribution.entropy)(dist, keys))
+    entropy = weighted_mean(jax.vmap(Distribution.entropy)(dist, keys), w)
 
-    imitation_loss = jnp.mean(
-        jnp.sum((dist.mode() - batch.expert_action) ** 2, axis=-1)
+    imitation_loss = weighted_mean(
+        jnp.sum((dist.mode() - batch.expert_action) ** 2, axis=-1), w
     )
 
     total = (
@@ -77,7 +103,7 @@ def ppo_loss(
         "value_loss": value_loss,
         "entropy": entropy,
         "imitation_loss": imitation_loss,
-        "approx_kl": jnp.mean((ratio - 1.0) - log_ratio),
-        "clip_fraction": jnp.mean(jnp.abs(ratio - 1.0) > clip_eps),
+        "approx_kl": weighted_mean((ratio - 1.0) - log_ratio, w),
+        "clip_fraction": weighted_mean(jnp.abs(ratio - 1.0) > clip_eps, w),
     }
     return total, metrics

@@ -12,7 +12,18 @@ import jax.numpy as jnp
 from walkerjax.envs.base import Env
 
 EPISODE_STATS = ("return", "length", "distance")
-_TRANSITION_INFO = ("episode", "completed", "rng", "terminal_obs", "truncation")
+_TRANSITION_INFO = ("episode", "completed", "rng", "terminal_obs", "truncation", "nonfinite")
+
+# MuJoCo's divergence bound (mjMAXVAL): native MuJoCo resets a simulation whose qpos, qvel or qacc
+# leaves [-1e10, 1e10]; walkerjax treats a state or reward past it, or NaN, the same way.
+MAX_VALUE = 1e10
+
+
+def diverged(state) -> jax.Array:
+    """True when one env's qpos, qvel, observation or reward is NaN, inf or beyond ``MAX_VALUE``."""
+    ps = state.pipeline_state
+    ok = [jnp.all(jnp.abs(x) < MAX_VALUE) for x in (ps.qpos, ps.qvel, state.obs, state.reward)]
+    return ~jnp.stack(ok).all()       # NaN compares False: it counts as diverged
 
 
 class Wrapper(Env):
@@ -83,6 +94,11 @@ class AutoResetWrapper(Wrapper):
     episode that ended at this step (read it where ``done`` is 1). ``info["terminal_obs"]`` is the
     observation before the reset, for bootstrapping the value of truncated episodes. Each env
     carries its own PRNG key in ``info["rng"]`` so resets are independent and reproducible.
+
+    A step whose physics diverged (:func:`diverged`: NaN, inf or a MuJoCo-sized blow-up, e.g. from a
+    NaN or absurd action) ends the episode and resets the env in the same step: ``info["nonfinite"]``
+    is 1.0, the reward 0, ``terminal_obs`` the fresh observation, and the episode is left out of
+    ``completed`` (its statistics are 0 there), so nothing non-finite leaves the wrapper.
     """
 
     def reset(self, key):
@@ -94,11 +110,14 @@ class AutoResetWrapper(Wrapper):
         zero = jnp.zeros(())
         info = dict(state.info, rng=key, terminal_obs=state.obs,
                     episode={"return": zero, "length": zero, "x0": state.metrics["x_position"]},
-                    completed={k: zero for k in EPISODE_STATS})
+                    completed={k: zero for k in EPISODE_STATS}, nonfinite=zero)
         return state.replace(info=info)
 
     def step(self, state, action):
         state = self.env.step(state, action)
+        bad = diverged(state)
+        state = state.replace(reward=jnp.where(bad, 0.0, state.reward),
+                              done=jnp.where(bad, 1.0, state.done))
         ep = state.info["episode"]
         ret = ep["return"] + state.reward
         length = ep["length"] + 1.0
@@ -118,12 +137,13 @@ class AutoResetWrapper(Wrapper):
         # transition just taken (truncation, terminal obs, completed stats) is kept.
         carried = {k: v for k, v in state.info.items() if k not in _TRANSITION_INFO}
         info = dict(jax.tree.map(pick, {k: fresh.info[k] for k in carried}, carried),
-                    truncation=state.info.get("truncation", jnp.zeros(())),
+                    truncation=jnp.where(bad, 0.0, state.info.get("truncation", jnp.zeros(()))),
                     rng=key,
-                    terminal_obs=state.obs,
+                    terminal_obs=jnp.where(bad, fresh.obs, state.obs),
                     episode={"return": pick(0.0, ret), "length": pick(0.0, length),
                              "x0": pick(fresh.info["episode"]["x0"], ep["x0"])},
-                    completed=jax.tree.map(lambda v: jnp.where(done, v, 0.0), completed))
+                    completed=jax.tree.map(lambda v: jnp.where(done & ~bad, v, 0.0), completed),
+                    nonfinite=bad.astype(jnp.float32))
         return state.replace(pipeline_state=pipeline, obs=pick(fresh.obs, state.obs),
                              metrics=jax.tree.map(pick, fresh.metrics, state.metrics), info=info)
 
