@@ -19,6 +19,7 @@ from typing import Callable
 
 from walkerjax import checkpoint as ckpt
 from walkerjax.evaluation import evaluate
+from walkerjax.reporting import write_json
 
 EVAL_SEED = 1000
 BEST_DIR = "best_params"
@@ -72,9 +73,8 @@ class BestOnEval:
             if self.out:
                 ckpt.save_params(self.out, params, BEST_DIR)
         if self.out:
-            (self.out / EVALS_FILE).write_text(json.dumps(
-                {"seed": EVAL_SEED, "episodes": c.eval_episodes, "evals": self.evals,
-                 "best": self.best}, indent=2))
+            write_json(self.out / EVALS_FILE, {"seed": EVAL_SEED, "episodes": c.eval_episodes,
+                                               "evals": self.evals, "best": self.best})
         if self.log:
             self.log(f"eval after segment {segment} ({env_steps:,d} env steps): return "
                      f"{row['mean_return']:.3f} +- {row['std_return']:.3f}, distance "

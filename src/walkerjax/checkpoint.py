@@ -1,5 +1,8 @@
 """Orbax checkpoints of the full train state (resume) and of the final parameters (eval).
 
+``checkpoints/`` is an orbax ``CheckpointManager`` directory (steps are segments, named
+``segment_NNNNN``: :data:`STEP_NAMES`; the state is the ``default`` item); saves are atomic (orbax
+writes a temporary directory and renames it when complete) and the newest ``keep`` are kept.
 Each saved directory (``checkpoints/segment_NNNNN/``, ``params/``) gets a manifest,
 ``walkerjax_sha256.json``: the SHA-256 of every file orbax wrote. Loading re-hashes the files
 first, before anything is deserialised, and raises :class:`CheckpointError` (one line naming the
@@ -21,8 +24,13 @@ import numpy as np
 import orbax.checkpoint as ocp
 
 from walkerjax.config import ConfigError
+from walkerjax.reporting import write_json
 
 MANIFEST = "walkerjax_sha256.json"
+# How checkpoints/ names its steps: ocp.CheckpointManager(run / "checkpoints", options=
+# ocp.CheckpointManagerOptions(step_name_format=STEP_NAMES)) lists and restores them.
+STEP_NAMES = ocp.step.standard_name_format(step_prefix="segment", step_format_fixed_length=5)
+ITEM = "default"            # the manager's name for a single saved item
 
 
 class CheckpointError(ConfigError):
@@ -62,7 +70,7 @@ def _file_hashes(path: Path) -> dict[str, str]:
 def write_manifest(path: Path) -> None:
     """Records the SHA-256 of every file under ``path`` (a finished orbax save)."""
     path = Path(path)
-    (path / MANIFEST).write_text(json.dumps(_file_hashes(path), indent=1, sort_keys=True) + "\n")
+    write_json(path / MANIFEST, _file_hashes(path), indent=1, sort_keys=True)
 
 
 def verify(path: Path) -> None:
@@ -105,20 +113,28 @@ def _dir(out: Path) -> Path:
     return (Path(out) / "checkpoints").resolve()
 
 
-def save(out: Path, segment: int, state: Any) -> None:
-    """Saves the train state after ``segment`` segments (overwriting older segment checkpoints)."""
+def save(out: Path, segment: int, state: Any, keep: int = 1) -> None:
+    """Saves the train state after ``segment`` segments; the newest ``keep`` saves stay. A later
+    save of the same segment (a rerun) replaces it; leftovers of interrupted saves are removed."""
     d = _dir(out)
     d.mkdir(parents=True, exist_ok=True)
-    path = d / f"segment_{segment:05d}"
-    with ocp.StandardCheckpointer() as c:
-        c.save(path, _drop_empty(state), force=True)
-    write_manifest(path)
-    for old in d.glob("segment_*"):     # older saves, and leftovers of interrupted ones
-        if old != path and old.is_dir():
+    for old in d.iterdir():
+        if old.is_dir() and _SEGMENT.match(old.name) and (not complete(old)
+                                                          or _segment(old) >= segment):
             shutil.rmtree(old, ignore_errors=True)
+    options = ocp.CheckpointManagerOptions(max_to_keep=keep, step_name_format=STEP_NAMES,
+                                           enable_async_checkpointing=False, create=False)
+    with ocp.CheckpointManager(d, options=options) as manager:
+        manager.save(segment, args=ocp.args.StandardSave(_drop_empty(state)), force=True)
+        manager.wait_until_finished()
+    write_manifest(d / STEP_NAMES.build_name(segment))
 
 
 _SEGMENT = re.compile(r"segment_(\d+)")
+
+
+def _segment(path: Path) -> int:
+    return int(_SEGMENT.match(path.name).group(1))
 
 
 def complete(path: Path) -> bool:
@@ -135,7 +151,7 @@ def latest(out: Path) -> Path | None:
     if not d.is_dir():
         return None
     paths = [p for p in d.iterdir() if p.is_dir() and _SEGMENT.fullmatch(p.name) and complete(p)]
-    return max(paths, key=lambda p: int(_SEGMENT.fullmatch(p.name).group(1)), default=None)
+    return max(paths, key=_segment, default=None)
 
 
 def restore(out: Path, like: Any) -> tuple[Any, int]:
@@ -145,14 +161,15 @@ def restore(out: Path, like: Any) -> tuple[Any, int]:
     if path is None:
         raise CheckpointError(f"{_dir(out)}: no checkpoint (segment_*) to resume from")
     verify(path)
+    item = path / ITEM if (path / ITEM).is_dir() else path    # saves before the manager layout
     try:
         with ocp.StandardCheckpointer() as c:
-            state = _fill_empty(c.restore(path, _drop_empty(like)), like)
+            state = _fill_empty(c.restore(item, _drop_empty(like)), like)
     except (ValueError, TypeError, KeyError, OSError) as e:
         first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         raise CheckpointError(f"{path}: does not restore into this run's train state ({first}); "
                               "was it written by another config or version?") from None
-    return state, int(path.name.split("_")[1])
+    return state, _segment(path)
 
 
 # --- final params ----------------------------------------------------------------------------

@@ -9,7 +9,6 @@ prints as one line and turns into exit code 2.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
@@ -17,6 +16,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from walkerjax.config import ConfigError, parse_axis, parse_value
+from walkerjax.reporting import write_json
 
 PROG = "walkerjax"
 
@@ -123,10 +123,6 @@ def print_table(title: str, rows: Sequence[tuple[str, str]]) -> None:
     for k, v in rows:
         print(f"  {k:<{width}}  {v:>{vwidth}}")
     print(line, flush=True)
-
-
-def write_json(path: Path, obj: dict) -> None:
-    path.write_text(json.dumps(obj, indent=2, sort_keys=False) + "\n")
 
 
 # --- expert ----------------------------------------------------------------------------------

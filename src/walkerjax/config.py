@@ -36,7 +36,7 @@ BETA_SCHEDULES = ("linear", "exponential")
 
 _POSITIVE_INTS = ("num_envs", "rollout_length", "epochs", "minibatches", "segments", "cg_iters",
                   "max_backtracks", "bc_epochs", "bc_batch_size", "total_steps", "bc_steps",
-                  "eval_episodes")
+                  "eval_episodes", "keep_checkpoints")
 _BOOLS = ("state_dependent_std", "squash", "normalize_obs", "normalize_advantage",
           "normalize_reward", "bc_init", "checkpoint")
 BACKENDS = ("jax", "warp", "mujoco")   # must match walkerjax.envs.base.BACKENDS
@@ -149,6 +149,7 @@ class TrainConfig:
     # --- output --------------------------------------------------------------------------------------
     out_dir: str | None = None
     checkpoint: bool = True                  # orbax checkpoint after each segment (needs out_dir)
+    keep_checkpoints: int = 1                # newest segment checkpoints kept (orbax CheckpointManager max_to_keep)
     logger: str = "none"                     # experiment tracking (walkerjax.loggers): none, csv, tensorboard, wandb
     eval_every: int = 0                      # deterministic evaluation every N segments, best kept (walkerjax.best_on_eval); 0: none
     eval_episodes: int = 8                   # episodes per evaluation during training
@@ -186,8 +187,8 @@ class TrainConfig:
 
     def static_key(self) -> tuple:
         """Everything except numeric hyperparameters and the seed: equal keys share one program."""
-        skip = set(NUMERIC_FIELDS) | {"seed", "out_dir", "checkpoint", "logger", "eval_every",
-                                      "eval_episodes"}
+        skip = set(NUMERIC_FIELDS) | {"seed", "out_dir", "checkpoint", "keep_checkpoints",
+                                      "logger", "eval_every", "eval_episodes"}
         return tuple((f.name, _freeze(getattr(self, f.name))) for f in dataclasses.fields(self)
                      if f.name not in skip)
 

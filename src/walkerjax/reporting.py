@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import csv
+import json
+import os
 import platform
 import subprocess
 import sys
@@ -12,6 +14,16 @@ from pathlib import Path
 
 import jax
 import numpy as np
+
+
+def write_json(path: Path, obj, **dumps) -> None:
+    """Writes ``obj`` as JSON atomically: a temporary file renamed over ``path``, so a kill
+    mid-write leaves the old file or the new one, never half of one (``dumps``: json.dumps options,
+    indent 2 by default)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text(json.dumps(obj, **{"indent": 2, **dumps}) + "\n")
+    tmp.replace(path)
 
 
 def package_version(dist: str) -> str | None:

@@ -18,7 +18,6 @@ from __future__ import annotations
 import csv
 import dataclasses
 import itertools
-import json
 import sys
 import time
 import warnings
@@ -30,7 +29,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from walkerjax.config import NUMERIC_FIELDS, ConfigError, HParams, TrainConfig, from_dict
-from walkerjax.reporting import ProgressPrinter, run_info
+from walkerjax.reporting import ProgressPrinter, run_info, write_json
 from walkerjax.train import load_warm_start
 from walkerjax.training import Program
 
@@ -308,7 +307,7 @@ def save(result: SweepResult, out: Path, grid: Mapping[str, Sequence[Any]]) -> N
             "wall_seconds": result.wall_seconds, "steps_per_second": result.steps_per_second,
             "programs": result.programs, "grid": {k: list(v) for k, v in grid.items()},
             "base_config": result.configs[0].to_dict(), "run_info": run_info()}
-    (out / "sweep.json").write_text(json.dumps(meta, indent=2, default=str))
+    write_json(out / "sweep.json", meta, default=str)
     plot(result.rows, grid, out / "sweep.png",
          metric="final_return" if "final_return" in keys else "bc_test_r2")
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 import shutil
 import sys
 import threading
@@ -17,7 +16,7 @@ import numpy as np
 from walkerjax import checkpoint as ckpt, loggers, normalization
 from walkerjax.best_on_eval import BestOnEval
 from walkerjax.config import ConfigError, TrainConfig, read_mapping
-from walkerjax.reporting import ProgressPrinter, run_info, write_metrics_csv
+from walkerjax.reporting import ProgressPrinter, run_info, write_json, write_metrics_csv
 from walkerjax.training import Program, TrainState
 
 
@@ -127,7 +126,7 @@ def _train(program: Program, tracker: loggers.Logger, t_start: float, *, progres
     info_at_start = run_info()
     if out:
         save_run(c, None, out)
-        (out / "run_info.json").write_text(json.dumps(info_at_start, indent=2))
+        write_json(out / "run_info.json", info_at_start)
 
     init, t_init = _compile(program.init, key, hp, start, log=log,
                             name="init program" + (" (with behaviour cloning)"
@@ -181,7 +180,7 @@ def _train(program: Program, tracker: loggers.Logger, t_start: float, *, progres
             callback(info)
         if out and c.checkpoint:
             _save_history(out, history)     # before the state: a resume takes its prefix
-            ckpt.save(out, seg + 1, state)
+            ckpt.save(out, seg + 1, state, keep=c.keep_checkpoints)
         if keeper.due(seg + 1):             # after the checkpoint: a resume never repeats it
             keeper(seg + 1, info["env_steps"], jax.device_get(program.params(state)))
     sps = timed_steps / timed_seconds if timed_seconds > 0 else float("nan")
@@ -246,7 +245,7 @@ def _finish(program, state: TrainState, metrics, bc_metrics, compile_s, sps, t_s
         if bc_metrics:
             summary["bc_test_r2"] = np.asarray(bc_metrics["bc_test_r2"]).tolist()
             summary["bc_final_test_loss"] = float(np.asarray(bc_metrics["bc_test_loss"])[-1])
-        (out / "result.json").write_text(json.dumps(summary, indent=2))
+        write_json(out / "result.json", summary)
     return result
 
 
@@ -310,7 +309,7 @@ def save_run(config: TrainConfig, params: dict | None, out: str | Path) -> Path:
     ``(config, params)`` becomes one this way."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "config.json").write_text(json.dumps(config.to_dict(), indent=2, default=str))
+    write_json(out / "config.json", config.to_dict(), default=str)
     if params is not None:
         ckpt.save_params(out, params)
     return out

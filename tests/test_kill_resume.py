@@ -1,0 +1,86 @@
+"""Crash safety: a training run SIGKILLed 20 times at random points of its training loop (many of
+them in the middle of a checkpoint save) and resumed each time ends exactly where the same run
+without interruptions ends: the same per-iteration metrics and the same final parameters.
+
+The run is tiny (64 segments of one 16-step iteration, a checkpoint after each) so that it spends
+most of its time saving; each resume starts a fresh ``walkerjax train --resume`` process, whose
+start-up (imports, compiled programs from the persistent cache) is most of this test's minutes.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from walkerjax import checkpoint as ckpt
+from walkerjax.train import load_run
+
+KILLS = 20
+SETTINGS = ["num_envs=4", "rollout_length=4", "total_steps=1024", "segments=64", "epochs=1",
+            "minibatches=1", "policy_hidden=[8]", "value_hidden=[8]", "episode_seconds=0.5",
+            "env.ctrl_hz=50", "keep_checkpoints=2", "seed=3"]
+
+
+def _command(out: Path, *extra: str) -> list[str]:
+    return [sys.executable, "-m", "walkerjax", "train", "passive_walker", "--set", *SETTINGS,
+            "--out", str(out), "--eval-episodes", "0", "--video", "none", *extra]
+
+
+def _env() -> dict:
+    # The tests' persistent compilation cache (tests/conftest.py): resumes compile nothing.
+    cache = Path(__file__).resolve().parents[1] / ".jax_cache"
+    return dict(os.environ, JAX_COMPILATION_CACHE_DIR=str(cache),
+                JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0")
+
+
+def _saves(run: Path) -> set[str]:
+    d = run / "checkpoints"
+    return {p.name for p in d.iterdir() if p.is_dir()} if d.is_dir() else set()
+
+
+def _metrics(run: Path) -> list[dict]:
+    with open(run / "metrics.csv") as f:
+        return list(csv.DictReader(f))
+
+
+def test_twenty_kills_and_resumes_end_as_the_uninterrupted_run(tmp_path):
+    ref = tmp_path / "uninterrupted"
+    done = subprocess.run(_command(ref), env=_env(), capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
+
+    run, rng = tmp_path / "killed", random.Random(0)
+    kills = during_save = 0
+    while kills < KILLS:
+        resume = ["--resume"] if ckpt.latest(run) else (["--force"] if run.exists() else [])
+        before = _saves(run)
+        proc = subprocess.Popen(_command(run, *resume), env=_env(), stdout=subprocess.DEVNULL,
+                                stderr=subprocess.PIPE, text=True)
+        while _saves(run) == before and proc.poll() is None:   # until training has begun
+            time.sleep(0.005)
+        time.sleep(rng.uniform(0.0, 0.25))
+        if proc.poll() is not None:
+            break                                               # it finished first
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        kills += 1
+        during_save += any(not ckpt.complete(run / "checkpoints" / n) for n in _saves(run))
+    assert kills == KILLS, f"the run finished after {kills} kills; give it more segments"
+
+    last = subprocess.run(_command(run, "--resume"), env=_env(), capture_output=True, text=True)
+    assert last.returncode == 0, last.stderr[-2000:]
+    assert during_save >= 3, f"only {during_save} of {KILLS} kills interrupted a save"
+
+    assert _metrics(run) == _metrics(ref)                       # every iteration, bit for bit
+    (_, got), (_, want) = load_run(run), load_run(ref)
+    for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(want), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert len([n for n in _saves(run) if ckpt.complete(run / "checkpoints" / n)]) == 2   # keep=2
