@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from walkerjax.config import (NUMERIC_FIELDS, HParams, TrainConfig, apply_overrides, from_dict,
+from walkerjax.config import (ALGO_FIELDS, NUMERIC_FIELDS, ConfigError, HParams, TrainConfig, apply_overrides, from_dict,
                               load_config)
 from walkerjax.sweep import _stack_jobs, expand_grid
 from walkerjax.training import Program, Transition, imitation_weight, schedule
@@ -95,7 +95,7 @@ def test_yaml_with_env_options_and_grid(tmp_path):
         "algo: trpo\n"
         "num_envs: 32\n"
         "learning_rate: 1e-3        # YAML 1.1 reads this as a string; it must still be a float\n"
-        "clip_eps: 1               # an int for a float field\n"
+        "max_kl: 1                 # an int for a float field\n"
         "policy_hidden: [32, 16]\n"
         "normalize_obs: false\n"
         "env.ctrl_hz: 100\n"
@@ -106,7 +106,7 @@ def test_yaml_with_env_options_and_grid(tmp_path):
     cfg, grid = load_config(path, with_grid=True)
     assert cfg.algo == "trpo" and cfg.num_envs == 32
     assert cfg.learning_rate == 1e-3 and isinstance(cfg.learning_rate, float)
-    assert cfg.clip_eps == 1.0 and isinstance(cfg.clip_eps, float)
+    assert cfg.max_kl == 1.0 and isinstance(cfg.max_kl, float)
     assert cfg.policy_hidden == (32, 16)
     assert cfg.normalize_obs is False
     assert dict(cfg.env_overrides) == {"ctrl_hz": 100, "alive_bonus": 0.5}
@@ -173,14 +173,14 @@ def test_apply_overrides_coerces_types():
     cfg = apply_overrides(base, [
         "learning_rate=1", "gamma = 0.95", "num_envs=64", "rollout_length=16.0",
         "policy_hidden=32", "value_hidden=(64, 64)", "normalize_obs=False", "bc_init=true",
-        "squash=0", "algo=trpo", "env.ctrl_hz=100", "out_dir=runs/a=b",
+        "squash=0", "algo=ppo", "env.ctrl_hz=100", "out_dir=runs/a=b",
         "normalize_reward=yes", "clip_schedule=linear", "clip_eps_final=0"])
     assert cfg.learning_rate == 1.0 and isinstance(cfg.learning_rate, float)
     assert cfg.gamma == 0.95
     assert cfg.num_envs == 64 and cfg.rollout_length == 16 and isinstance(cfg.rollout_length, int)
     assert cfg.policy_hidden == (32,) and cfg.value_hidden == (64, 64)
     assert cfg.normalize_obs is False and cfg.bc_init is True and cfg.squash is False
-    assert cfg.algo == "trpo"
+    assert cfg.algo == "ppo"
     assert dict(cfg.env_overrides) == {"reset_noise": 0.01, "ctrl_hz": 100}
     assert cfg.out_dir == "runs/a=b"
     assert cfg.normalize_reward is True and cfg.clip_schedule == "linear"
@@ -264,7 +264,7 @@ def test_a_numeric_field_changes_only_its_traced_value(field):
     """Changing one numeric field keeps the static key (the compiled program) and changes exactly
     that field's leaf of the HParams the program takes as an argument: in ``hparams()`` (train)
     and in the sweep's stacked job axis."""
-    base = TrainConfig(num_envs=16).validate()
+    base = TrainConfig(num_envs=16, algo="trpo" if field in ALGO_FIELDS["trpo"] else "ppo").validate()
     other = base.replace(**{field: OTHER_VALUE[field]}).validate()
     assert OTHER_VALUE[field] != getattr(base, field)
     assert other.static_key() == base.static_key()
@@ -317,7 +317,8 @@ def test_every_numeric_field_reaches_the_training_program(monkeypatch):
     traj = Transition(obs=z(n_obs), raw_obs=z(n_obs), raw_action=z(n_act), log_prob=z(),
                       value=z(), next_value=z(), reward=z(), termination=z(), done=z(),
                       expert_action=z(n_act), completed={k: z() for k in ("return", "length",
-                                                                         "distance")})
+                                                                         "distance")},
+                      nonfinite=z())
     for program in (ppo, trpo):
         monkeypatch.setattr(program, "_rollout", lambda ts: (ts, traj))
         monkeypatch.setattr(program.env, "reset", lambda k: jnp.zeros(()))   # the env state
@@ -465,3 +466,16 @@ def test_unknown_field_suggests_field_names_not_brax_names(key, suggested):
 def test_names_that_are_not_aliases_say_what_to_set(key, says):
     with pytest.raises(ValueError, match=rf"unknown config field '{key}' \(.*{says}"):
         from_dict({key: 1})
+
+
+@pytest.mark.parametrize("algo, field, value", [("trpo", "beta0", 1.0), ("trpo", "clip_eps", 0.3),
+                                                ("trpo", "ent_schedule", "linear"),
+                                                ("ppo", "max_kl", 0.02), ("ppo", "cg_iters", 20)])
+def test_a_field_the_algorithm_ignores_is_refused(algo, field, value):
+    """bc_init=True, beta0=1, algo=trpo would train without the imitation term and say nothing."""
+    with pytest.raises(ConfigError) as err:
+        TrainConfig(algo=algo, bc_init=True, **{field: value}).validate()
+    other = "ppo" if algo == "trpo" else "trpo"
+    assert f"TrainConfig.{field}={value!r} is invalid: only {other} uses it and algo={algo!r}" \
+        in str(err.value)
+    TrainConfig(algo=other, **{field: value}).validate()          # its own algorithm takes it

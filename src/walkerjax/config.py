@@ -42,6 +42,13 @@ _BOOLS = ("state_dependent_std", "squash", "normalize_obs", "normalize_advantage
 BACKENDS = ("jax", "warp", "mujoco")   # must match walkerjax.envs.base.BACKENDS
 LOGGERS = ("none", "csv", "tensorboard", "wandb")   # experiment tracking: walkerjax.loggers
 _TRUE, _FALSE = ("true", "yes", "on", "1"), ("false", "no", "off", "0")
+# Fields one learner reads and the other ignores: setting one away from its default with the other
+# algorithm is an error (it would change nothing).
+ALGO_FIELDS = {
+    "ppo": ("clip_eps", "clip_eps_final", "clip_schedule", "vf_coef", "ent_coef", "ent_coef_final",
+            "ent_schedule", "beta0", "beta_decay", "beta_schedule"),
+    "trpo": ("max_kl", "cg_damping", "backtrack_coef", "cg_iters", "max_backtracks"),
+}
 
 
 def _is_int(v) -> bool:
@@ -267,6 +274,13 @@ class TrainConfig:
             bad("total_steps", f"must be at least one iteration, num_envs*rollout_length = {self.batch_size}")
         if self.logger in ("csv", "tensorboard") and self.out_dir is None:
             bad("logger", "writes into the run directory: set out_dir too (the CLI's --out)")
+        for algo, fields in ALGO_FIELDS.items():
+            if self.algo in ALGO_FIELDS and self.algo != algo:
+                for f in fields:
+                    default = TrainConfig.__dataclass_fields__[f].default
+                    if getattr(self, f) != default:
+                        bad(f, f"only {algo} uses it and algo={self.algo!r}: set algo={algo!r} "
+                               f"or leave {f} at its default {default!r}")
         if self.init_from is not None:
             for f, clash in (("bc_init", self.bc_init), ("algo", self.algo == "bc")):
                 if clash:
@@ -468,6 +482,10 @@ def apply_overrides(config: TrainConfig, pairs: list[str]) -> TrainConfig:
         if "=" not in pair:
             raise ConfigError(f"--set expects key=value, got {pair!r}")
         key, text = pair.split("=", 1)
+        if not key.strip() or key.strip().endswith("."):
+            raise ConfigError(f"--set {pair!r}: the key before '=' is "
+                              f"{'empty' if not key.strip() else 'incomplete'}; write key=value, "
+                              "e.g. learning_rate=3e-4 or env.ctrl_hz=50")
         d[key.strip()] = parse_value(text.strip())
     return from_dict(d, config)
 
