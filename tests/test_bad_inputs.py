@@ -113,6 +113,8 @@ CASES = {
     "eval --name taken": (["eval", "{run}", "--name", "a"], "{run}/eval/a already holds an evaluation"),
     "eval --name path": (["eval", "{run}", "--name", "../x"], "must be a plain directory name"),
     # run directories
+    "resume without --out": (["train", PW, "--set", *SET, "--resume"],
+                             "--resume needs --out RUN, the run directory to continue"),
     "resume empty dir": (_train("--resume", out="{tmp}/empty"),
                          "--resume: {tmp}/empty holds no run (no config.json)"),
     "resume missing dir": (_train("--resume", out="{tmp}/missing"),
@@ -301,3 +303,15 @@ def test_train_that_diverges_exits_1_without_evaluating(tmp_path, monkeypatch, c
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("walkerjax: error: training diverged: ['policy']['w'] holds 3 "
                               "non-finite value(s)"), err
+
+
+def test_without_out_each_run_gets_a_new_stamped_directory(tmp_path, monkeypatch):
+    import re
+    from pathlib import Path
+    monkeypatch.chdir(tmp_path)
+    args = cli.build_parser().parse_args(["train", PW, "--set", *SET])
+    first, _ = cli._load_train_config(args)
+    assert re.fullmatch(r"runs/passive_walker-ppo-\d{8}-\d{6}", first.out_dir), first.out_dir
+    Path(first.out_dir).mkdir(parents=True)
+    second, _ = cli._load_train_config(args)
+    assert second.out_dir != first.out_dir and second.out_dir.startswith("runs/passive_walker-ppo-")

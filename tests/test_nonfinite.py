@@ -21,7 +21,6 @@ import walkerjax as wj
 from walkerjax.algos.gae import gae
 from walkerjax.algos.ppo import PPOBatch, ppo_loss
 from walkerjax.config import TrainConfig
-from walkerjax.envs import register
 from walkerjax.envs.passive_walker import PassiveWalker
 from walkerjax.envs.wrappers import VmapWrapper
 from walkerjax.networks import GaussianPolicy, ValueNet
@@ -53,7 +52,11 @@ class FaultyWalker(PassiveWalker):
         return out.replace(info=dict(out.info, fault_clock=state.info["fault_clock"] + 1))
 
 
-register("faulty_walker", FaultyWalker, 1.0)
+@pytest.fixture
+def faulty_walker(monkeypatch):
+    """``faulty_walker`` in the env registry for one test (other tests see the builtin envs)."""
+    from walkerjax import envs
+    monkeypatch.setitem(envs._REGISTRY, "faulty_walker", (FaultyWalker, 1.0, {}))
 
 
 def test_a_diverged_env_is_reset_in_the_same_step_and_the_others_are_untouched():
@@ -157,7 +160,7 @@ def test_a_step_with_a_non_finite_gradient_is_skipped():
     assert all(np.all(np.isfinite(leaf)) for leaf in jax.tree.leaves(opt_state))
 
 
-def test_training_through_nan_actions_and_huge_forces_stays_finite():
+def test_training_through_nan_actions_and_huge_forces_stays_finite(faulty_walker):
     cfg = TrainConfig(env="faulty_walker", algo="ppo", total_steps=1024, num_envs=8,
                       rollout_length=8, epochs=2, minibatches=2, segments=1,
                       policy_hidden=(16, 16), value_hidden=(16, 16), episode_seconds=1.0,

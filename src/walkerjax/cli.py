@@ -275,7 +275,7 @@ def _add_config_args(p) -> None:
     p.add_argument("--set", dest="overrides", action="append", nargs="+", metavar="KEY=VALUE",
                    help="TrainConfig field (or env.OPTION) override, value parsed as a Python "
                         "literal (repeatable), e.g. --set total_steps=200000 learning_rate=1e-3")
-    p.add_argument("--out", help="output directory (default: runs/<env>-<algo>)")
+    p.add_argument("--out", help="output directory (default: a new runs/<env>-<algo>-<date>-<time>)")
     p.add_argument("--seed", type=int, default=None, metavar="N",
                    help="TrainConfig.seed, the training PRNG seed (same as --set seed=N; "
                         "default 0); in a sweep the seed of every job (a grid axis seed=... "
@@ -298,7 +298,9 @@ def _load_train_config(args, resume: bool = False):
 
     try:
         cfg, grid = build(TrainConfig())
-        out = args.out or f"runs/{cfg.env}-{cfg.algo}"
+        if resume and not args.out:
+            raise UsageError("--resume needs --out RUN, the run directory to continue")
+        out = args.out or str(_stamped(Path("runs"), f"{cfg.env}-{cfg.algo}-"))
         if resume:
             saved = _resume_base(Path(out))
             cfg, grid = build(saved)
@@ -318,6 +320,17 @@ def _load_train_config(args, resume: bool = False):
         raise
     except (ValueError, TypeError, OSError) as e:
         raise UsageError(str(e).splitlines()[0]) from None
+
+
+def _stamped(parent: Path, prefix: str = "") -> Path:
+    """``parent/<prefix>YYYYmmdd-HHMMSS``, with ``-2``, ``-3``, ... when that exists: a run or
+    evaluation without a name of its own never lands in an earlier one's directory."""
+    stamp = f"{prefix}{time.strftime('%Y%m%d-%H%M%S')}"
+    out, i = parent / stamp, 1
+    while out.exists():
+        i += 1
+        out = parent / f"{stamp}-{i}"
+    return out
 
 
 def _flag_overrides(args) -> list[str]:
@@ -589,11 +602,7 @@ def _eval_out(run_dir: Path, name: str | None, force: bool) -> Path:
             raise UsageError(f"{out} already holds an evaluation; pass --force to overwrite it, "
                              "or choose another --name")
         return out
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    out, i = run_dir / "eval" / stamp, 1
-    while out.exists():
-        i += 1
-        out = run_dir / "eval" / f"{stamp}-{i}"
+    out = _stamped(run_dir / "eval")
     check_out_dir(out, "RUN_DIR")
     return out
 

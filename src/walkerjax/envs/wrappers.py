@@ -20,9 +20,11 @@ MAX_VALUE = 1e10
 
 
 def diverged(state) -> jax.Array:
-    """True when one env's qpos, qvel, observation or reward is NaN, inf or beyond ``MAX_VALUE``."""
+    """True when one env's qpos, qvel (where its physics state has them), observation or reward is
+    NaN, inf or beyond ``MAX_VALUE``."""
     ps = state.pipeline_state
-    ok = [jnp.all(jnp.abs(x) < MAX_VALUE) for x in (ps.qpos, ps.qvel, state.obs, state.reward)]
+    arrays = [getattr(ps, f) for f in ("qpos", "qvel") if hasattr(ps, f)] + [state.obs, state.reward]
+    ok = [jnp.all(jnp.abs(x) < MAX_VALUE) for x in arrays]
     return ~jnp.stack(ok).all()       # NaN compares False: it counts as diverged
 
 
