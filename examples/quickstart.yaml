@@ -1,5 +1,5 @@
 # The README's main job: BC-seeded PPO on the passive walker, small enough for 2 CPU cores.
-# Chosen to walk on every seed (issue 13): with `walkerjax train --seed 0..4` every run's report
+# Chosen to walk on every seed: with `walkerjax train --seed 0..4` every run's report
 # walks 16.7-17.0 m with no falls (README). PPO at this learning rate can still break a walking
 # clone for a while (seeds 0 and 4) or mend a falling one (seed 1); the evaluations during training
 # (eval_every) keep the best policy. What helped against the first settings (beta decaying to 0
@@ -7,6 +7,7 @@
 # the states PPO visits, a policy that fits the FSM's switches better, a smaller learning rate, and
 # best-on-eval.
 env: passive_walker
+backend: mujoco        # native C MuJoCo inside the compiled loop: on a 2-core CPU 1.9x MJX-JAX (README)
 algo: ppo
 bc_init: true          # behaviour cloning on FSM expert data first
 bc_steps: 100000
