@@ -48,7 +48,8 @@ def main():
         "trpo_prior": base.replace(env_overrides={**env, "use_prior": True}),
         "trpo_scratch": base.replace(env_overrides={**env, "use_prior": False}),
         "ppo_prior": base.replace(algo="ppo", env_overrides={**env, "use_prior": True}, epochs=4,
-                                  minibatches=8, ent_coef=1e-3),
+                                  minibatches=8, ent_coef=1e-3,
+                                  max_kl=wj.TrainConfig.max_kl),   # max_kl is TRPO's alone
     }
     report = {"args": vars(args), "run_info": run_info(), "variants": {}}
     curves, best = {}, None

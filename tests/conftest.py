@@ -9,3 +9,14 @@ _CACHE_DIR = Path(__file__).resolve().parents[1] / ".jax_cache"
 _CACHE_DIR.mkdir(exist_ok=True)
 jax.config.update("jax_compilation_cache_dir", str(_CACHE_DIR))
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
+
+# The slowest files first (minutes each on 2 cores): pytest-xdist's ``--dist loadfile`` hands files
+# to workers in collection order, so a slow file collected late would run alone at the end.
+_SLOW_FIRST = ("test_train.py", "test_kill_resume.py", "test_sweep_sharding.py",
+               "test_bipedal_walker.py", "test_cli_train.py", "test_nonfinite.py",
+               "test_bipedal_transfer.py", "test_warp_backend.py")
+
+
+def pytest_collection_modifyitems(session, config, items):
+    rank = {name: i for i, name in enumerate(_SLOW_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))   # stable: the rest keep order

@@ -155,7 +155,7 @@ def bc_init_run():
 
 @pytest.fixture(scope="module")
 def trpo_run():
-    return train(BASE.replace(algo="trpo", lr_schedule="linear", max_kl=0.01), progress=False)
+    return train(BASE.replace(algo="trpo", lr_schedule="linear", max_kl=0.01, beta0=0.0), progress=False)
 
 
 # --- (a) determinism ---------------------------------------------------------------------------
