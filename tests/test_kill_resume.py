@@ -2,7 +2,7 @@
 them in the middle of a checkpoint save) and resumed each time ends exactly where the same run
 without interruptions ends: the same per-iteration metrics and the same final parameters.
 
-The run is tiny (64 segments of one 16-step iteration, a checkpoint after each) so that it spends
+The run is tiny (128 segments of one 16-step iteration, a checkpoint after each) so that it spends
 most of its time saving; each resume starts a fresh ``walkerjax train --resume`` process, whose
 start-up (imports, compiled programs from the persistent cache) is most of this test's minutes.
 """
@@ -25,7 +25,7 @@ from walkerjax import checkpoint as ckpt
 from walkerjax.train import load_run
 
 KILLS = 20
-SETTINGS = ["num_envs=4", "rollout_length=4", "total_steps=1024", "segments=64", "epochs=1",
+SETTINGS = ["num_envs=4", "rollout_length=4", "total_steps=2048", "segments=128", "epochs=1",
             "minibatches=1", "policy_hidden=[8]", "value_hidden=[8]", "episode_seconds=0.5",
             "env.ctrl_hz=50", "keep_checkpoints=2", "seed=3"]
 
