@@ -24,6 +24,10 @@ class PPOBatch(NamedTuple):
     weight: jax.Array | None = None  # 0 for samples left out (a diverged env step); None: all in
 
 
+def _masked_mean(x: jax.Array, inside: jax.Array) -> jax.Array:
+    return jnp.sum(jnp.where(inside, x, 0.0)) / jnp.maximum(jnp.sum(inside), 1)
+
+
 def weighted_mean(x: jax.Array, weight: jax.Array | None = None) -> jax.Array:
     """Mean of the per-sample ``x`` over the samples whose ``weight`` is 1 (all when None).
 
@@ -33,18 +37,19 @@ def weighted_mean(x: jax.Array, weight: jax.Array | None = None) -> jax.Array:
     if weight is None:
         return jnp.mean(x)
     inside = weight > 0
-    masked = jnp.sum(jnp.where(inside, x, 0.0)) / jnp.maximum(jnp.sum(inside), 1)
-    return jnp.where(jnp.all(inside), jnp.mean(x), masked)
+    return jnp.where(jnp.all(inside), jnp.mean(x), _masked_mean(x, inside))
 
 
 def standardize(adv: jax.Array, weight: jax.Array | None = None) -> jax.Array:
-    """``(adv - mean) / (std + 1e-8)`` with the mean and std of the weighted-in samples."""
+    """``(adv - mean) / (std + 1e-8)`` with the mean and std of the weighted-in samples (exactly
+    the unweighted formula when every weight is 1)."""
     plain = (adv - jnp.mean(adv)) / (jnp.std(adv) + _ADV_EPS)
     if weight is None:
         return plain
-    mean = weighted_mean(adv, weight)
-    std = jnp.sqrt(weighted_mean((adv - mean) ** 2, weight))
-    return jnp.where(jnp.all(weight > 0), plain, (adv - mean) / (std + _ADV_EPS))
+    inside = weight > 0
+    mean = _masked_mean(adv, inside)
+    std = jnp.sqrt(_masked_mean((adv - mean) ** 2, inside))
+    return jnp.where(jnp.all(inside), plain, (adv - mean) / (std + _ADV_EPS))
 
 
 def ppo_loss(
