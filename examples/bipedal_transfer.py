@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 import walkerjax as wj
-from walkerjax.config import apply_overrides, load_config, parse_axis
+from walkerjax.config_io import apply_overrides, load_config, parse_axis
 from walkerjax.evaluation import evaluate
 from walkerjax.train import save_run
 from walkerjax.training import Program

@@ -20,7 +20,8 @@ import numpy as np
 import pytest
 
 from walkerjax import cli, evaluation
-from walkerjax.config import ConfigError, TrainConfig, from_dict
+from walkerjax.config import ConfigError, TrainConfig
+from walkerjax.config_io import from_dict
 
 PW = "passive_walker"
 # The tiny run of tests/test_cli_train.py (SET there), as --set values.
@@ -242,7 +243,7 @@ def test_integer_fields_take_exact_integers_only():
 def test_example_configs_validate_with_their_env_options():
     from pathlib import Path
 
-    from walkerjax.config import load_config
+    from walkerjax.config_io import load_config
     root = Path(__file__).resolve().parents[1] / "examples"
     files = sorted(root.glob("*.yaml"))
     assert files

@@ -18,7 +18,8 @@ import numpy as np
 import pytest
 
 from walkerjax.cli import main
-from walkerjax.config import TrainConfig, from_dict
+from walkerjax.config import TrainConfig
+from walkerjax.config_io import from_dict
 
 # Keep in sync with TINY in tests/test_train.py.
 TINY = dict(env="passive_walker", algo="ppo", total_steps=1024, num_envs=8, rollout_length=8,

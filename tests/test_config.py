@@ -14,11 +14,15 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from walkerjax.config import (ALGO_FIELDS, NUMERIC_FIELDS, ConfigError, HParams, TrainConfig, apply_overrides, from_dict,
-                              load_config)
+from walkerjax.config import ALGO_FIELDS, NUMERIC_FIELDS, ConfigError, HParams, TrainConfig
+from walkerjax.config_io import apply_overrides, from_dict, load_config, parse_pairs
 from walkerjax.sweep import _stack_jobs, expand_grid
-from walkerjax.training import Program, Transition, imitation_weight, schedule
-from walkerjax.training import _adam as adam
+from walkerjax import rollout
+from walkerjax.algos import bc
+from walkerjax.algos.base import adam, schedule
+from walkerjax.algos.ppo import imitation_weight
+from walkerjax.rollout import Transition
+from walkerjax.training import Program
 
 
 # --- validation ----------------------------------------------------------------------------------
@@ -207,6 +211,27 @@ def test_unknown_field_is_a_clear_error():
         from_dict({"nope": 1})
 
 
+def test_key_value_pairs_parse_as_literals_or_strings():
+    assert parse_pairs(["a=1", "b=0.5", "c=True", "d=hello", "e=(1, 2)", "env.x = [3]", "f=a=b"]) \
+        == {"a": 1, "b": 0.5, "c": True, "d": "hello", "e": (1, 2), "env.x": [3], "f": "a=b"}
+    for bad, says in (("a", "expects key=value"), ("=1", "empty"), ("env.=1", "incomplete")):
+        with pytest.raises(ConfigError, match=says) as err:
+            parse_pairs([bad], flag="--set")
+        assert repr(bad) in str(err.value)
+
+
+def test_declared_rules_judge_every_field_and_roles_split_them():
+    """Each field declares one role; the traced ones are HParams, the static ones the key. A
+    wrong type in any field is refused by its declared rule, before cross-field rules run."""
+    roles = {f.name: f.metadata["role"] for f in dataclasses.fields(TrainConfig)}
+    assert set(roles.values()) == {"traced", "static", "run"}
+    assert tuple(n for n, r in roles.items() if r == "traced") == HParams._fields == NUMERIC_FIELDS
+    assert [k for k, _ in TrainConfig().static_key()] == [n for n, r in roles.items() if r == "static"]
+    for f in dataclasses.fields(TrainConfig):
+        with pytest.raises(ConfigError, match=rf"TrainConfig\.{f.name}=<object"):
+            TrainConfig(**{f.name: object()}).validate()
+
+
 def test_override_then_validate_names_the_field():
     cfg = apply_overrides(TrainConfig(num_envs=16), ["minibatches=7"])
     with pytest.raises(ValueError, match=r"TrainConfig\.minibatches=7 is invalid"):
@@ -319,11 +344,11 @@ def test_every_numeric_field_reaches_the_training_program(monkeypatch):
                       expert_action=z(n_act), completed={k: z() for k in ("return", "length",
                                                                          "distance")},
                       nonfinite=z())
+    monkeypatch.setattr(rollout, "rollout", lambda program, ts: (ts, traj))
     for program in (ppo, trpo):
-        monkeypatch.setattr(program, "_rollout", lambda ts: (ts, traj))
         monkeypatch.setattr(program.env, "reset", lambda k: jnp.zeros(()))   # the env state
-    monkeypatch.setattr(ppo, "collect_expert",
-                        lambda k, n: (jnp.zeros((n, n_obs)), jnp.zeros((n, n_act))))
+    monkeypatch.setattr(rollout, "collect_expert",
+                        lambda program, k, n: (jnp.zeros((n, n_obs)), jnp.zeros((n, n_act))))
     hp = ppo.config.hparams()
     state, _ = jax.eval_shape(ppo.init, key, hp)
     common = {"learning_rate", "max_grad_norm", "gamma", "gae_lambda", "reward_scale"}
@@ -335,7 +360,8 @@ def test_every_numeric_field_reaches_the_training_program(monkeypatch):
     assert _hparams_read_by(trpo.run_segment, state, hp) == common | {
         "max_kl", "cg_damping", "backtrack_coef"}
     policy = eqx.filter(ppo._make_networks(key)[0], eqx.is_array)
-    assert _hparams_read_by(ppo.behaviour_cloning, key, policy, hp) == {"bc_learning_rate"}
+    assert _hparams_read_by(lambda k, p, h: bc.behaviour_cloning(ppo, k, p, h), key, policy, hp) \
+        == {"bc_learning_rate"}
 
 
 def test_networks_and_arch_override():
@@ -413,7 +439,7 @@ BRAX = dict(num_timesteps=("2e6", 2_000_000), unroll_length=("16", 16), discount
 
 
 def test_brax_names_set_their_fields(tmp_path):
-    from walkerjax.config import ALIASES
+    from walkerjax.config_io import ALIASES
     assert set(ALIASES) == set(BRAX) and set(ALIASES.values()) <= set(TrainConfig().to_dict())
     expected = {ALIASES[k]: v for k, (_, v) in BRAX.items()}
     by_set = apply_overrides(TrainConfig(), [f"{k}={text}" for k, (text, _) in BRAX.items()])
@@ -451,7 +477,7 @@ def test_a_brax_name_and_its_field_together_is_an_error(alias, field, tmp_path):
     ("clipping_eps", "clip_eps"), ("learning_rat", "learning_rate"),
 ])
 def test_unknown_field_suggests_field_names_not_brax_names(key, suggested):
-    from walkerjax.config import ALIASES
+    from walkerjax.config_io import ALIASES
     with pytest.raises(ValueError) as err:
         apply_overrides(TrainConfig(), [f"{key}=1"])
     msg = str(err.value)

@@ -149,11 +149,6 @@ def test_cli_bad_option_exits_2(capsys, tmp_path):
         assert len(err.splitlines()) == 1 and err.startswith("walkerjax: error:"), err
 
 
-def test_parse_overrides():
-    assert cli.parse_overrides(["a=1", "b=0.5", "c=True", "d=hello", "e=(1, 2)"]) == {
-        "a": 1, "b": 0.5, "c": True, "d": "hello", "e": (1, 2)}
-
-
 def test_stick_figure_video_and_learning_curve(tmp_path):
     env = evaluation.get_eval_env("passive_walker")
     T = 21

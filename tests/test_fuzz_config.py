@@ -15,7 +15,8 @@ import jax
 import numpy as np
 import pytest
 
-from walkerjax.config import ALIASES, NUMERIC_FIELDS, ConfigError, TrainConfig, apply_overrides
+from walkerjax.config import NUMERIC_FIELDS, ConfigError, TrainConfig
+from walkerjax.config_io import ALIASES, apply_overrides, parse_value
 from walkerjax.training import Program
 
 # The tiny static configuration of tests/test_train.py (its compiled programs are cached).
@@ -66,13 +67,12 @@ def test_every_refusal_is_one_line_naming_a_key_it_was_given(outcomes):
     for pairs, msg in refused:
         assert "\n" not in msg, (pairs, msg)
         keys = [p.split("=", 1)[0].strip() for p in pairs]
-        # Brax's names are refused under the field they set (config.ALIASES).
+        # Brax's names are refused under the field they set (config_io.ALIASES).
         names = [ALIASES.get(k, k) for k in keys if k]
         assert any(n in msg for n in names) or "key before '='" in msg, (pairs, msg)
 
 
 def test_accepted_combinations_hold_what_was_set(outcomes):
-    from walkerjax.config import parse_value
     accepted, _ = outcomes
     for pairs, cfg in accepted:
         keys = [p.split("=", 1)[0].strip() for p in pairs]

@@ -34,7 +34,8 @@ import pytest
 from walkerjax import checkpoint as ckpt
 from walkerjax import normalization, training
 from walkerjax.algos.ppo import PPOBatch
-from walkerjax.config import TrainConfig, from_dict
+from walkerjax.config import TrainConfig
+from walkerjax.config_io import from_dict
 from walkerjax.sweep import sweep
 from walkerjax.train import WarmStartError, load_run, load_warm_start, train
 from walkerjax.training import PARAM_KEYS, Program, TrainState

@@ -15,7 +15,8 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from walkerjax.config import ConfigError, parse_axis, parse_value
+from walkerjax.config import ConfigError
+from walkerjax.config_io import parse_axis, parse_pairs
 from walkerjax.reporting import write_json
 
 PROG = "walkerjax"
@@ -36,18 +37,6 @@ class _Parser(argparse.ArgumentParser):
 # --- shared helpers --------------------------------------------------------------------------
 def log(msg: str) -> None:
     print(f"[{PROG}] {msg}", flush=True)
-
-
-def parse_overrides(pairs: Sequence[str] | None) -> dict[str, Any]:
-    """``["key=value", ...]`` -> ``{key: literal(value)}``."""
-    out: dict[str, Any] = {}
-    for pair in pairs or ():
-        key, sep, value = pair.partition("=")
-        key = key.strip()
-        if not sep or not key.isidentifier():
-            raise UsageError(f"--set expects key=value pairs, got {pair!r}")
-        out[key] = parse_value(value.strip())
-    return out
 
 
 def _flatten(groups) -> list[str]:
@@ -160,7 +149,7 @@ def cmd_expert(args) -> int:
     if args.seconds is not None and not args.seconds > 0:
         raise UsageError(f"--seconds must be > 0, got {args.seconds}")
     check_out_dir(args.out)
-    overrides = parse_overrides(_flatten(args.overrides))
+    overrides = parse_pairs(_flatten(args.overrides))
     from walkerjax.config import check_env_options
     check_env_options(args.env, overrides, episode_seconds=args.seconds)
     setup_compilation_cache()
@@ -286,7 +275,8 @@ def _load_train_config(args, resume: bool = False):
     """The validated config (``validate`` and the env options' ``check_env``) and grid of a
     train/sweep command line. With ``resume`` the run's own ``config.json`` is the base, and any
     ``--config``/``--set`` value must agree with it."""
-    from walkerjax.config import TrainConfig, apply_overrides, from_dict, load_config
+    from walkerjax.config import TrainConfig
+    from walkerjax.config_io import apply_overrides, from_dict, load_config
     check_env_name(args.env)
 
     def build(base):

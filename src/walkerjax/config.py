@@ -1,28 +1,30 @@
 """Training configuration: static settings and traced numeric hyperparameters in one frozen dataclass.
 
-``TrainConfig`` holds everything a run needs. Its fields fall in two groups:
+``TrainConfig`` holds everything a run needs. Each field is declared once, with its role, the
+values it accepts (a :class:`Rule`) and, for fields only one learner reads, its algorithm:
 
-* **static** fields change array shapes or the program (env, backend, algorithm, num_envs, rollout
-  length, epochs, minibatches, network sizes, schedules' kinds, reward normalisation, the run a
-  warm start reads). A different value means a different compiled program.
-* **numeric** fields (``NUMERIC_FIELDS``: learning rate, clip epsilon, coefficients, gamma,
-  lambda, beta0, max KL, ...) become a :class:`HParams` pytree of arrays that the compiled training
-  program takes as an *argument*, so ``jax.vmap`` runs many of them (and many seeds) at once.
+* **traced** fields (``NUMERIC_FIELDS``: learning rate, clip epsilon, coefficients, gamma,
+  lambda, beta0, max KL, ...) become a :class:`HParams` pytree of arrays that the compiled
+  training program takes as an *argument*, so ``jax.vmap`` runs many of them (and many seeds)
+  at once;
+* **static** fields change array shapes or the program (env, backend, algorithm, num_envs,
+  rollout length, epochs, minibatches, network sizes, schedules' kinds, reward normalisation,
+  the run a warm start reads): a different value means a different compiled program
+  (:meth:`TrainConfig.static_key`);
+* **run** fields (seed, output, logging, evaluation during training) change neither.
 
-Configs build from Python, from a YAML/JSON file (:func:`load_config`) and from ``key=value``
-overrides (:func:`apply_overrides`). :meth:`TrainConfig.validate` rejects bad values before
-anything compiles, naming the field, the value and what is allowed.
+``HParams``, ``NUMERIC_FIELDS``, ``ALGO_FIELDS``, the static key and :meth:`TrainConfig.validate`
+are all derived from those declarations. :meth:`TrainConfig.validate` rejects bad values before
+anything compiles, naming the field, the value and what is allowed. Files, ``key=value``
+overrides and grid axes are parsed into configs by :mod:`walkerjax.config_io`.
 """
 
 from __future__ import annotations
 
-import ast
 import dataclasses
-import json
 import numbers
 import os
-from pathlib import Path
-from typing import Any, Mapping, NamedTuple
+from typing import Any, Callable, Mapping, NamedTuple
 
 import jax.numpy as jnp
 
@@ -30,25 +32,10 @@ from walkerjax.algos.bc import BC_LOSSES
 from walkerjax.networks import ARCHITECTURES
 
 ALGOS = ("ppo", "trpo", "bc")
-LR_SCHEDULES = ENT_SCHEDULES = CLIP_SCHEDULES = ("constant", "linear", "cosine")
+SCHEDULES = ("constant", "linear", "cosine")     # learning rate, entropy coefficient, clip epsilon
 BETA_SCHEDULES = ("linear", "exponential")
-
-
-_POSITIVE_INTS = ("num_envs", "rollout_length", "epochs", "minibatches", "segments", "cg_iters",
-                  "max_backtracks", "bc_epochs", "bc_batch_size", "total_steps", "bc_steps",
-                  "eval_episodes", "keep_checkpoints")
-_BOOLS = ("state_dependent_std", "squash", "normalize_obs", "normalize_advantage",
-          "normalize_reward", "bc_init", "checkpoint")
 BACKENDS = ("jax", "warp", "mujoco")   # must match walkerjax.envs.base.BACKENDS
 LOGGERS = ("none", "csv", "tensorboard", "wandb")   # experiment tracking: walkerjax.loggers
-_TRUE, _FALSE = ("true", "yes", "on", "1"), ("false", "no", "off", "0")
-# Fields one learner reads and the other ignores: setting one away from its default with the other
-# algorithm is an error (it would change nothing).
-ALGO_FIELDS = {
-    "ppo": ("clip_eps", "clip_eps_final", "clip_schedule", "vf_coef", "ent_coef", "ent_coef_final",
-            "ent_schedule", "beta0", "beta_decay", "beta_schedule"),
-    "trpo": ("max_kl", "cg_damping", "backtrack_coef", "cg_iters", "max_backtracks"),
-}
 
 
 def _is_int(v) -> bool:
@@ -65,104 +52,166 @@ class ConfigError(ValueError):
     as ``walkerjax: error: ...`` and exits with code 2, before anything compiles."""
 
 
-class HParams(NamedTuple):
-    """Numeric hyperparameters, traced (and vmappable) inside the compiled training program."""
+# --- what a field accepts -------------------------------------------------------------------------
+@dataclasses.dataclass(frozen=True)
+class Rule:
+    """The values one field accepts: ``problem(value)`` is None for an allowed value, else what is
+    allowed, in words (the end of the field's :class:`ConfigError`). ``kind`` tells the file and
+    command-line parser (:mod:`walkerjax.config_io`) what to coerce text and lists to."""
 
-    learning_rate: Any
-    clip_eps: Any
-    clip_eps_final: Any
-    vf_coef: Any
-    ent_coef: Any
-    ent_coef_final: Any
-    gamma: Any
-    gae_lambda: Any
-    max_grad_norm: Any
-    reward_scale: Any
-    reward_clip: Any
-    beta0: Any
-    beta_decay: Any
-    max_kl: Any
-    cg_damping: Any
-    backtrack_coef: Any
-    bc_learning_rate: Any
+    kind: str                                   # "number", "int", "bool", "widths" or "other"
+    problem: Callable[[Any], str | None]
 
 
-NUMERIC_FIELDS = HParams._fields
+def _choice(options: tuple | Callable[[], Any]) -> Rule:
+    def problem(v):
+        opts = tuple(options() if callable(options) else options)
+        return None if isinstance(v, str) and v in opts else f"choose one of {opts}"
+    return Rule("other", problem)
+
+
+def _number(low: float, high: float | None = None, *, open_low: bool = False,
+            open_high: bool = False) -> Rule:
+    """A number (not NaN) in ``[low, high]``; ``open_*`` exclude an end, ``high=None`` has none."""
+    if high is None:
+        words = f"must be {'>' if open_low else '>='} {low:g}"
+    else:
+        words = f"must be in {'(' if open_low else '['}{low:g}, {high:g}{')' if open_high else ']'}"
+
+    def problem(v):
+        if not _is_number(v):
+            hint = (" (a trailing comma makes a tuple)" if isinstance(v, tuple)
+                    else " (not NaN)" if isinstance(v, float) else "")
+            return f"must be a number{hint}"
+        above = v > low if open_low else v >= low
+        below = high is None or (v < high if open_high else v <= high)
+        return None if above and below else words
+    return Rule("number", problem)
+
+
+def _rule(kind: str, ok: Callable[[Any], bool], allowed: str) -> Rule:
+    return Rule(kind, lambda v: None if ok(v) else allowed)
+
+
+_POSITIVE_INT = _rule("int", lambda v: _is_int(v) and v >= 1, "must be a positive integer")
+_BOOL = _rule("bool", lambda v: isinstance(v, bool), "must be a boolean: true or false")
+_SCHEDULE = _choice(SCHEDULES)
+_WIDTHS = _rule("widths", lambda v: v is None or (isinstance(v, (tuple, list)) and bool(v) and all(
+    _is_int(h) and h >= 1 for h in v)),
+    "must be a non-empty tuple of positive layer widths, e.g. (64, 64), or None")
+_PATH = lambda what: _rule("other", lambda v: v is None or (isinstance(v, (str, os.PathLike))   # noqa: E731
+                                                             and bool(str(v))), what)
+
+
+def _available_envs():
+    from walkerjax.envs import available
+    return available()
+
+
+def _field(role: str, default=dataclasses.MISSING, rule: Rule | None = None, *,
+           algo: str | None = None, factory=dataclasses.MISSING):
+    return dataclasses.field(default=default, default_factory=factory,
+                             metadata={"role": role, "rule": rule, "algo": algo})
+
+
+def traced(default: float, rule: Rule, algo: str | None = None):
+    """A numeric hyperparameter: a leaf of :class:`HParams`, traced in the compiled program."""
+    return _field("traced", default, rule, algo=algo)
+
+
+def static(default=dataclasses.MISSING, rule: Rule | None = None, algo: str | None = None,
+           factory=dataclasses.MISSING):
+    """A setting of the compiled program: part of :meth:`TrainConfig.static_key`."""
+    return _field("static", default, rule, algo=algo, factory=factory)
+
+
+def run(default, rule: Rule):
+    """A setting of the run around the program (seed, output): in neither the key nor HParams."""
+    return _field("run", default, rule)
 
 
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
-    """One training run. See the module docstring for static vs numeric fields."""
+    """One training run. See the module docstring for traced, static and run fields."""
 
     # --- what to train ---------------------------------------------------------------------------
-    env: str = "passive_walker"
-    env_overrides: Mapping[str, Any] = dataclasses.field(default_factory=dict)
-    episode_seconds: float | None = None     # None: the env's default episode length
-    backend: str = "jax"                     # MJX implementation: "jax" or "warp"
-    algo: str = "ppo"                        # "ppo", "trpo", or "bc" (behaviour cloning only)
-    # --- budget and batch shapes (static) ----------------------------------------------------------
-    total_steps: int = 1_000_000             # env (control) steps over all envs
-    num_envs: int = 256
-    rollout_length: int = 32                 # control steps per env per iteration
-    epochs: int = 4                          # PPO epochs (TRPO: value-function epochs)
-    minibatches: int = 8
-    segments: int = 10                       # compiled calls the run is split into (progress/checkpoints)
-    seed: int = 0
-    # --- networks (static) -------------------------------------------------------------------------
-    arch: str = "tiny"                       # named architecture, see walkerjax.networks.ARCHITECTURES
-    policy_hidden: tuple[int, ...] | None = None   # overrides arch when set
-    value_hidden: tuple[int, ...] | None = None
-    state_dependent_std: bool = True
-    squash: bool = True
-    init_std: float = 0.5
-    normalize_obs: bool = True
-    normalize_advantage: bool = True
-    normalize_reward: bool = False           # divide rewards by a running discounted-return std (SB3 VecNormalize)
-    # --- schedules (static kinds) --------------------------------------------------------------------
-    lr_schedule: str = "constant"
-    ent_schedule: str = "constant"           # entropy coefficient from ent_coef to ent_coef_final
-    clip_schedule: str = "constant"          # PPO clip epsilon from clip_eps to clip_eps_final
-    beta_schedule: str = "linear"
-    # --- TRPO (static) -------------------------------------------------------------------------------
-    cg_iters: int = 10
-    max_backtracks: int = 10
-    # --- behaviour cloning (static) ------------------------------------------------------------------
-    bc_init: bool = False                    # PPO/TRPO: start the policy from BC on expert data
-    bc_steps: int = 100_000                  # expert transitions collected for BC
-    bc_loss: str = "mse"
-    bc_epochs: int = 20
-    bc_batch_size: int = 256
-    bc_holdout: float = 0.1                  # fraction of expert data held out for R^2
-    # --- warm start (static) -------------------------------------------------------------------------
-    init_from: str | None = None             # a train() run directory: start from its policy, value, normalisers
-    # --- numeric hyperparameters (traced; see HParams) -------------------------------------------------
-    learning_rate: float = 3e-4
-    clip_eps: float = 0.2
-    clip_eps_final: float = 0.0              # clip epsilon at the end of a linear / cosine clip_schedule
-    vf_coef: float = 0.5
-    ent_coef: float = 1e-3
-    ent_coef_final: float = 1e-3
-    gamma: float = 0.99
-    gae_lambda: float = 0.95
-    max_grad_norm: float = 0.5
-    reward_scale: float = 1.0                # multiplies the learner's (normalised, when normalize_reward) reward
-    reward_clip: float = 10.0                # normalize_reward: normalised rewards are clipped to +-reward_clip
-    beta0: float = 0.0                       # imitation weight at the start (0: no imitation term)
-    beta_decay: float = 0.5                  # linear: fraction of training until beta = 0; exponential: e-folding fraction
-    max_kl: float = 0.01
-    cg_damping: float = 0.1
-    backtrack_coef: float = 0.8
-    bc_learning_rate: float = 1e-3
-    # --- output --------------------------------------------------------------------------------------
-    out_dir: str | None = None
-    checkpoint: bool = True                  # orbax checkpoint after each segment (needs out_dir)
-    keep_checkpoints: int = 1                # newest segment checkpoints kept (orbax CheckpointManager max_to_keep)
-    logger: str = "none"                     # experiment tracking (walkerjax.loggers): none, csv, tensorboard, wandb
-    eval_every: int = 0                      # deterministic evaluation every N segments, best kept (walkerjax.best_on_eval); 0: none
-    eval_episodes: int = 8                   # episodes per evaluation during training
+    env: str = static("passive_walker", _choice(_available_envs))
+    env_overrides: Mapping[str, Any] = static(factory=dict, rule=_rule(
+        "other", lambda v: isinstance(v, Mapping) and all(isinstance(k, str) for k in v),
+        "must be a mapping of env constructor options (env.NAME=...)"))
+    episode_seconds: float | None = static(None, _rule(   # None: the env's default episode length
+        "number", lambda v: v is None or (_is_number(v) and v > 0),
+        "must be a number > 0, or None (the env's episode length)"))
+    backend: str = static("jax", _choice(BACKENDS))        # MJX implementation or native MuJoCo
+    algo: str = static("ppo", _choice(ALGOS))              # "ppo", "trpo", or "bc" (behaviour cloning only)
+    # --- budget and batch shapes ---------------------------------------------------------------------
+    total_steps: int = static(1_000_000, _POSITIVE_INT)   # env (control) steps over all envs
+    num_envs: int = static(256, _POSITIVE_INT)
+    rollout_length: int = static(32, _POSITIVE_INT)       # control steps per env per iteration
+    epochs: int = static(4, _POSITIVE_INT)                # PPO epochs (TRPO: value-function epochs)
+    minibatches: int = static(8, _POSITIVE_INT)
+    segments: int = static(10, _POSITIVE_INT)             # compiled calls the run is split into (progress/checkpoints)
+    seed: int = run(0, _rule("int", lambda v: _is_int(v) and 0 <= v < 2 ** 32,
+                             "must be an integer in [0, 2**32)"))
+    # --- networks ------------------------------------------------------------------------------------
+    arch: str = static("tiny", _choice(lambda: sorted(ARCHITECTURES)))   # walkerjax.networks.ARCHITECTURES
+    policy_hidden: tuple[int, ...] | None = static(None, _WIDTHS)         # overrides arch when set
+    value_hidden: tuple[int, ...] | None = static(None, _WIDTHS)
+    state_dependent_std: bool = static(True, _BOOL)
+    squash: bool = static(True, _BOOL)
+    init_std: float = static(0.5, _number(0, open_low=True))
+    normalize_obs: bool = static(True, _BOOL)
+    normalize_advantage: bool = static(True, _BOOL)
+    normalize_reward: bool = static(False, _BOOL)         # divide rewards by a running discounted-return std (SB3 VecNormalize)
+    # --- schedules (their kinds) ---------------------------------------------------------------------
+    lr_schedule: str = static("constant", _SCHEDULE)
+    ent_schedule: str = static("constant", _SCHEDULE, "ppo")    # entropy coefficient from ent_coef to ent_coef_final
+    clip_schedule: str = static("constant", _SCHEDULE, "ppo")   # PPO clip epsilon from clip_eps to clip_eps_final
+    beta_schedule: str = static("linear", _choice(BETA_SCHEDULES), "ppo")
+    # --- TRPO ----------------------------------------------------------------------------------------
+    cg_iters: int = static(10, _POSITIVE_INT, "trpo")
+    max_backtracks: int = static(10, _POSITIVE_INT, "trpo")
+    # --- behaviour cloning ---------------------------------------------------------------------------
+    bc_init: bool = static(False, _BOOL)                  # PPO/TRPO: start the policy from BC on expert data
+    bc_steps: int = static(100_000, _POSITIVE_INT)        # expert transitions collected for BC
+    bc_loss: str = static("mse", _choice(BC_LOSSES))
+    bc_epochs: int = static(20, _POSITIVE_INT)
+    bc_batch_size: int = static(256, _POSITIVE_INT)
+    bc_holdout: float = static(0.1, _number(0, 1, open_low=True, open_high=True))   # fraction held out for R^2
+    # --- warm start ----------------------------------------------------------------------------------
+    init_from: str | None = static(None, _rule(           # a train() run directory: policy, value, normalisers
+        "other", lambda v: v is None or (isinstance(v, str) and bool(v)),
+        "must be a run directory written by train (a path), or None"))
+    # --- numeric hyperparameters (traced; see HParams) -----------------------------------------------
+    learning_rate: float = traced(3e-4, _number(0, open_low=True))
+    clip_eps: float = traced(0.2, _number(0, open_low=True), "ppo")
+    clip_eps_final: float = traced(0.0, _number(0), "ppo")      # at the end of a linear / cosine clip_schedule
+    vf_coef: float = traced(0.5, _number(0), "ppo")
+    ent_coef: float = traced(1e-3, _number(0), "ppo")
+    ent_coef_final: float = traced(1e-3, _number(0), "ppo")
+    gamma: float = traced(0.99, _number(0, 1))
+    gae_lambda: float = traced(0.95, _number(0, 1))
+    max_grad_norm: float = traced(0.5, _number(0, open_low=True))
+    reward_scale: float = traced(1.0, _number(0, open_low=True))   # multiplies the learner's (normalised, when normalize_reward) reward
+    reward_clip: float = traced(10.0, _number(0, open_low=True))   # normalize_reward: normalised rewards clipped to +-reward_clip
+    beta0: float = traced(0.0, _number(0), "ppo")               # imitation weight at the start (0: no imitation term)
+    beta_decay: float = traced(0.5, _number(0, open_low=True), "ppo")   # linear: fraction of training until beta = 0; exponential: e-folding fraction
+    max_kl: float = traced(0.01, _number(0, open_low=True), "trpo")
+    cg_damping: float = traced(0.1, _number(0), "trpo")
+    backtrack_coef: float = traced(0.8, _number(0, 1, open_low=True, open_high=True), "trpo")
+    bc_learning_rate: float = traced(1e-3, _number(0, open_low=True))
+    # --- output and monitoring -----------------------------------------------------------------------
+    out_dir: str | None = run(None, _PATH("must be a directory path, or None"))
+    checkpoint: bool = run(True, _BOOL)                   # orbax checkpoint after each segment (needs out_dir)
+    keep_checkpoints: int = run(1, _POSITIVE_INT)         # newest segment checkpoints kept (orbax CheckpointManager max_to_keep)
+    logger: str = run("none", _choice(LOGGERS))           # experiment tracking (walkerjax.loggers): none, csv, tensorboard, wandb
+    eval_every: int = run(0, _rule(                       # deterministic evaluation every N segments, best kept (walkerjax.best_on_eval)
+        "int", lambda v: _is_int(v) and v >= 0,
+        "must be an integer >= 0 (segments between evaluations; 0: none)"))
+    eval_episodes: int = run(8, _POSITIVE_INT)            # episodes per evaluation during training
 
     # ---------------------------------------------------------------------------------------------
-    def hparams(self) -> HParams:
+    def hparams(self) -> "HParams":
         return HParams(*(jnp.asarray(getattr(self, f), jnp.float32) for f in NUMERIC_FIELDS))
 
     @property
@@ -193,11 +242,8 @@ class TrainConfig:
         return dataclasses.replace(self, **changes)
 
     def static_key(self) -> tuple:
-        """Everything except numeric hyperparameters and the seed: equal keys share one program."""
-        skip = set(NUMERIC_FIELDS) | {"seed", "out_dir", "checkpoint", "keep_checkpoints",
-                                      "logger", "eval_every", "eval_episodes"}
-        return tuple((f.name, _freeze(getattr(self, f.name))) for f in dataclasses.fields(self)
-                     if f.name not in skip)
+        """The static fields' values: equal keys share one compiled program."""
+        return tuple((f, _freeze(getattr(self, f))) for f in STATIC_FIELDS)
 
     def to_dict(self) -> dict:
         return {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
@@ -205,79 +251,25 @@ class TrainConfig:
     def validate(self) -> "TrainConfig":
         """Raises :class:`ConfigError` (one line) naming the field, its value and what is
         allowed. Types are strict: integers are ``int`` (not 2.5, not ``True``), booleans ``bool``,
-        numbers ``int`` or ``float``; every field is checked before any cross-field rule."""
-        from walkerjax.envs import available
-
+        numbers ``int`` or ``float``; every field is checked (its declared :class:`Rule`) before
+        any rule across fields."""
         def bad(field, allowed):
             raise ConfigError(f"TrainConfig.{field}={getattr(self, field)!r} is invalid: {allowed}")
 
-        # --- types and ranges of single fields ---------------------------------------------------
-        for f, options in (("env", available()), ("backend", BACKENDS), ("algo", ALGOS),
-                           ("arch", sorted(ARCHITECTURES)), ("lr_schedule", LR_SCHEDULES),
-                           ("ent_schedule", ENT_SCHEDULES), ("clip_schedule", CLIP_SCHEDULES),
-                           ("beta_schedule", BETA_SCHEDULES), ("bc_loss", BC_LOSSES),
-                           ("logger", LOGGERS)):
-            v = getattr(self, f)
-            if not isinstance(v, str) or v not in options:
-                bad(f, f"choose one of {tuple(options)}")
-        for f in _POSITIVE_INTS:
-            if not _is_int(getattr(self, f)) or getattr(self, f) < 1:
-                bad(f, "must be a positive integer")
-        if not _is_int(self.eval_every) or self.eval_every < 0:
-            bad("eval_every", "must be an integer >= 0 (segments between evaluations; 0: none)")
-        if not _is_int(self.seed) or not 0 <= self.seed < 2 ** 32:
-            bad("seed", "must be an integer in [0, 2**32)")
-        for f in _BOOLS:
-            if not isinstance(getattr(self, f), bool):
-                bad(f, "must be a boolean: true or false")
-        for f in ("policy_hidden", "value_hidden"):
-            v = getattr(self, f)
-            if v is not None and (not isinstance(v, (tuple, list)) or not v
-                                  or not all(_is_int(h) and h >= 1 for h in v)):
-                bad(f, "must be a non-empty tuple of positive layer widths, e.g. (64, 64), or None")
-        for f in (*NUMERIC_FIELDS, "init_std", "bc_holdout"):
-            v = getattr(self, f)
-            if not _is_number(v):
-                hint = (" (a trailing comma makes a tuple)" if isinstance(v, tuple)
-                        else " (not NaN)" if isinstance(v, float) else "")
-                bad(f, f"must be a number{hint}")
-        positive = ("learning_rate", "clip_eps", "max_grad_norm", "reward_scale", "reward_clip",
-                    "max_kl", "bc_learning_rate", "init_std", "beta_decay")
-        for f in positive:
-            if not getattr(self, f) > 0:
-                bad(f, "must be > 0")
-        for f in ("vf_coef", "ent_coef", "ent_coef_final", "clip_eps_final", "beta0", "cg_damping"):
-            if not getattr(self, f) >= 0:
-                bad(f, "must be >= 0")
-        for f in ("gamma", "gae_lambda"):
-            if not 0 <= getattr(self, f) <= 1:
-                bad(f, "must be in [0, 1]")
-        if not 0 < self.backtrack_coef < 1:
-            bad("backtrack_coef", "must be in (0, 1)")
-        if not 0 < self.bc_holdout < 1:
-            bad("bc_holdout", "must be in (0, 1)")
-        if self.episode_seconds is not None and not (_is_number(self.episode_seconds)
-                                                     and self.episode_seconds > 0):
-            bad("episode_seconds", "must be a number > 0, or None (the env's episode length)")
-        if not isinstance(self.env_overrides, Mapping) or not all(
-                isinstance(k, str) for k in self.env_overrides):
-            bad("env_overrides", "must be a mapping of env constructor options (env.NAME=...)")
-        if self.init_from is not None and (not isinstance(self.init_from, str) or not self.init_from):
-            bad("init_from", "must be a run directory written by train (a path), or None")
-        if self.out_dir is not None and (not isinstance(self.out_dir, (str, os.PathLike))
-                                         or not str(self.out_dir)):
-            bad("out_dir", "must be a directory path, or None")
-        # --- rules across fields -----------------------------------------------------------------
+        for f in dataclasses.fields(self):
+            problem = f.metadata["rule"].problem(getattr(self, f.name))
+            if problem:
+                bad(f.name, problem)
         if self.batch_size % self.minibatches:
             bad("minibatches", f"must divide the batch num_envs*rollout_length = {self.batch_size}")
         if self.algo != "bc" and self.total_steps < self.batch_size:
             bad("total_steps", f"must be at least one iteration, num_envs*rollout_length = {self.batch_size}")
         if self.logger in ("csv", "tensorboard") and self.out_dir is None:
             bad("logger", "writes into the run directory: set out_dir too (the CLI's --out)")
-        for algo, fields in ALGO_FIELDS.items():
+        for algo, fields in ALGO_FIELDS.items():   # a field the chosen learner ignores changes nothing
             if self.algo in ALGO_FIELDS and self.algo != algo:
                 for f in fields:
-                    default = TrainConfig.__dataclass_fields__[f].default
+                    default = _FIELDS[f].default
                     if getattr(self, f) != default:
                         bad(f, f"only {algo} uses it and algo={self.algo!r}: set algo={algo!r} "
                                f"or leave {f} at its default {default!r}")
@@ -295,6 +287,25 @@ class TrainConfig:
         check_env_options(self.env, self.env_overrides, backend=self.backend,
                           episode_seconds=self.episode_seconds)
         return self
+
+
+_FIELDS = {f.name: f for f in dataclasses.fields(TrainConfig)}
+NUMERIC_FIELDS = tuple(n for n, f in _FIELDS.items() if f.metadata["role"] == "traced")
+STATIC_FIELDS = tuple(n for n, f in _FIELDS.items() if f.metadata["role"] == "static")
+# Fields one learner reads and the other ignores: setting one away from its default with the other
+# algorithm is an error (it would change nothing).
+ALGO_FIELDS = {a: tuple(n for n, f in _FIELDS.items() if f.metadata["algo"] == a)
+               for a in ("ppo", "trpo")}
+
+
+def field_kind(name: str) -> str:
+    """The declared :class:`Rule` kind of a field ("number", "int", "bool", "widths", "other")."""
+    return _FIELDS[name].metadata["rule"].kind
+
+
+HParams = NamedTuple("HParams", [(f, Any) for f in NUMERIC_FIELDS])
+HParams.__doc__ = """Numeric hyperparameters (the traced fields of :class:`TrainConfig`, in
+declaration order), traced and vmappable inside the compiled training program."""
 
 
 def check_env_options(env: str, overrides: Mapping[str, Any], *, backend: str = "jax",
@@ -351,190 +362,3 @@ def _plain(v):
     if isinstance(v, Mapping):
         return dict(v)
     return v
-
-
-_FIELD_TYPES = {f.name: f for f in dataclasses.fields(TrainConfig)}
-
-# Brax's PPO argument names (brax.training.agents.ppo.train, MuJoCo Playground's configs) that
-# config files, --set and grid axes accept for the TrainConfig field of the same meaning; the
-# config (config.json) keeps the field's own name. learning_rate, num_envs, gae_lambda,
-# max_grad_norm and seed are spelled alike. unroll_length is rollout_length when Brax's
-# batch_size * num_minibatches == num_envs (one unroll per env per iteration; see the README).
-# Not aliases: Brax's episode_length (env steps; TrainConfig.episode_seconds is seconds) and
-# batch_size (trajectories per minibatch; SB3's is samples per minibatch; TrainConfig.batch_size
-# is num_envs * rollout_length).
-ALIASES = {
-    "num_timesteps": "total_steps",
-    "unroll_length": "rollout_length",
-    "discounting": "gamma",
-    "entropy_cost": "ent_coef",
-    "num_minibatches": "minibatches",
-    "num_updates_per_batch": "epochs",
-    "reward_scaling": "reward_scale",
-    "clipping_epsilon": "clip_eps",
-    "normalize_observations": "normalize_obs",
-}
-# Names users know that are not fields or aliases: what the unknown-field error says instead.
-_NOT_ALIASES = {
-    "episode_length": "Brax's episode_length counts env steps; set episode_seconds (seconds) "
-                      "or leave it None for the env's own length",
-    "batch_size": "the batch is num_envs*rollout_length env steps, split into minibatches "
-                  "(SB3's batch_size, samples per minibatch, is num_envs*rollout_length/"
-                  "minibatches; Brax's, trajectories per minibatch, is num_envs/minibatches "
-                  "with one unroll per env)",
-    "n_steps": "SB3's n_steps is rollout_length (steps per env per iteration)",
-    "n_epochs": "SB3's n_epochs is epochs",
-    "clip_range": "SB3's clip_range is clip_eps",
-}
-
-
-def _coerce(name: str, value: Any) -> Any:
-    """Converts a parsed value to the field's type where that is exact (YAML/CLI give lists for
-    tuples, ints for floats, strings for YAML 1.1 floats like ``1e-3``, ``true``/``yes``/``1`` for
-    booleans); anything else is left as it is for :meth:`TrainConfig.validate` to name (so
-    ``bc_init=ture`` is an error, not False, and ``seed=1.5`` is not truncated)."""
-    default = _FIELD_TYPES[name].default
-    if name in ("policy_hidden", "value_hidden"):
-        if isinstance(value, list):
-            return tuple(value)
-        return (value,) if _is_int(value) else value
-    if isinstance(default, bool):
-        if isinstance(value, str) and value.strip().lower() in _TRUE + _FALSE:
-            return value.strip().lower() in _TRUE
-        if _is_int(value) and value in (0, 1):
-            return bool(value)
-        return value
-    if name in NUMERIC_FIELDS or name in ("init_std", "bc_holdout", "episode_seconds"):
-        if _is_number(value):
-            return float(value)
-        if isinstance(value, str):        # YAML 1.1 reads 1e-3 as a string
-            try:
-                return float(value)
-            except ValueError:
-                return value
-        return value
-    if _is_int(default):
-        if isinstance(value, float) and value.is_integer():
-            return int(value)             # 16.0, YAML's 1.0e+6
-        if isinstance(value, str):        # YAML 1.1 reads 1e6 as a string
-            try:
-                f = float(value)
-            except ValueError:
-                return value
-            return int(f) if f.is_integer() else value
-    return value
-
-
-def from_dict(d: Mapping[str, Any], base: TrainConfig | None = None) -> TrainConfig:
-    """Builds a config from a mapping; ``env.KEY`` entries (or an ``env_overrides`` dict) go to
-    the env; Brax's names (:data:`ALIASES`) set their fields. The one parser of config files,
-    ``--set`` and grid points."""
-    base = base or TrainConfig()
-    changes: dict[str, Any] = {}
-    env_over = dict(base.env_overrides)
-    for key, value in d.items():
-        field = ALIASES.get(key, key)
-        if field != key and field in d:
-            raise ConfigError(f"config fields {key!r} (Brax's name for {field!r}) and {field!r} "
-                              "are both set; use one of them")
-        if key.startswith("env."):
-            env_over[key[4:]] = value
-        elif key == "env_overrides":
-            if not isinstance(value, (Mapping, type(None))):
-                raise ConfigError(f"TrainConfig.env_overrides={value!r} is invalid: must be a "
-                                  "mapping of env constructor options (env.NAME=...)")
-            env_over.update(value or {})
-        elif field in _FIELD_TYPES:
-            changes[field] = _coerce(field, value)
-        else:
-            import difflib
-            word = key.split("_")[0]       # near spellings first; a Brax name suggests its field
-            near = difflib.get_close_matches(key, [*_FIELD_TYPES, *ALIASES], n=3, cutoff=0.7)
-            close = list(dict.fromkeys([ALIASES.get(f, f) for f in near]
-                                       + [f for f in _FIELD_TYPES if word in f]
-                                       + [f for a, f in ALIASES.items() if word in a]))
-            hint = (f" ({_NOT_ALIASES[key]})" if key in _NOT_ALIASES
-                    else f" (did you mean {close[:3]}?)" if close else "")
-            raise ConfigError(f"unknown config field {key!r}{hint}; use env.NAME=... for env options")
-    return dataclasses.replace(base, env_overrides=env_over, **changes)
-
-
-def parse_value(text: str) -> Any:
-    """CLI value: a Python literal when it parses as one, else the string itself."""
-    try:
-        return ast.literal_eval(text)
-    except (ValueError, SyntaxError):
-        return text
-
-
-def parse_axis(spec: str) -> tuple[str, list]:
-    """A grid axis ``key=v1,v2,...`` (CLI ``--grid``): the key and its parsed values."""
-    key, sep, values = spec.partition("=")
-    if not sep or not values or not key.strip():
-        raise ValueError(f"expected key=v1,v2,..., got {spec!r}")
-    return key.strip(), [parse_value(v.strip()) for v in values.split(",")]
-
-
-def apply_overrides(config: TrainConfig, pairs: list[str]) -> TrainConfig:
-    """Applies ``key=value`` strings (CLI ``--set``)."""
-    d = {}
-    for pair in pairs:
-        if "=" not in pair:
-            raise ConfigError(f"--set expects key=value, got {pair!r}")
-        key, text = pair.split("=", 1)
-        if not key.strip() or key.strip().endswith("."):
-            raise ConfigError(f"--set {pair!r}: the key before '=' is "
-                              f"{'empty' if not key.strip() else 'incomplete'}; write key=value, "
-                              "e.g. learning_rate=3e-4 or env.ctrl_hz=50")
-        d[key.strip()] = parse_value(text.strip())
-    return from_dict(d, config)
-
-
-def read_mapping(path: str | Path, what: str = "config fields") -> dict:
-    """A YAML (``.yaml``/``.yml``) or JSON file's top-level mapping; a missing or unreadable file,
-    a parse error (with its line and column) or another top level raise :class:`ConfigError`
-    naming the file."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise ConfigError(f"{path}: cannot read it ({e})") from None
-    if path.suffix in (".yaml", ".yml"):
-        import yaml
-        try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as e:
-            mark = getattr(e, "problem_mark", None) or getattr(e, "context_mark", None)
-            where = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark else str(path)
-            problem = getattr(e, "problem", None) or str(e).splitlines()[0]
-            raise ConfigError(f"{where}: invalid YAML: {problem}") from None
-        data = {} if data is None else data
-    else:
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as e:
-            raise ConfigError(f"{path}:{e.lineno}:{e.colno}: invalid JSON: {e.msg}") from None
-    if not isinstance(data, Mapping):
-        raise ConfigError(f"{path}: expected a mapping of {what} at the top level, "
-                          f"got {type(data).__name__}")
-    return dict(data)
-
-
-def load_config(path: str | Path, base: TrainConfig | None = None, with_grid: bool = False):
-    """Reads a YAML or JSON file of config fields; a top-level ``grid`` mapping (for sweeps) is
-    returned alongside when ``with_grid``, else rejected. Errors (:class:`ConfigError`) name the
-    file."""
-    path = Path(path)
-    data = read_mapping(path)
-    grid = data.pop("grid", None) or {}
-    if grid and not with_grid:
-        raise ConfigError(f"{path}: has a 'grid' mapping; use walkerjax.sweep / 'walkerjax sweep'")
-    if not isinstance(grid, Mapping):
-        raise ConfigError(f"{path}: 'grid' must be a mapping of field: [values], got {grid!r}")
-    try:
-        config = from_dict(data, base)
-    except ConfigError as e:
-        raise ConfigError(f"{path}: {e}") from None
-    return (config, dict(grid)) if with_grid else config

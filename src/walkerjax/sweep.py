@@ -28,7 +28,8 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from walkerjax.config import NUMERIC_FIELDS, ConfigError, HParams, TrainConfig, from_dict
+from walkerjax.config import NUMERIC_FIELDS, ConfigError, HParams, TrainConfig
+from walkerjax.config_io import from_dict
 from walkerjax.reporting import ProgressPrinter, run_info, write_json
 from walkerjax.train import load_warm_start
 from walkerjax.training import Program

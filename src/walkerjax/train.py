@@ -15,7 +15,8 @@ import numpy as np
 
 from walkerjax import checkpoint as ckpt, loggers, normalization
 from walkerjax.best_on_eval import BestOnEval
-from walkerjax.config import ConfigError, TrainConfig, read_mapping
+from walkerjax.config import ConfigError, TrainConfig
+from walkerjax.config_io import read_mapping
 from walkerjax.reporting import ProgressPrinter, run_info, write_json, write_metrics_csv
 from walkerjax.training import Program, TrainState
 
@@ -256,7 +257,7 @@ class NoRunError(ConfigError, FileNotFoundError):
 def read_run_config(run_dir: str | Path) -> TrainConfig:
     """The validated config of a run directory's ``config.json``; :class:`ConfigError` naming the
     file when it is unreadable or holds a bad config."""
-    from walkerjax.config import from_dict
+    from walkerjax.config_io import from_dict
     cfg_path = Path(run_dir) / "config.json"
     try:
         return from_dict(read_mapping(cfg_path, "TrainConfig fields")).validate()
