@@ -17,7 +17,7 @@ from typing import Any, Callable, Sequence
 
 from walkerjax.config import ConfigError
 from walkerjax.config_io import parse_axis, parse_pairs
-from walkerjax.reporting import write_json
+from walkerjax.reporting import short_run_info, write_json
 
 PROG = "walkerjax"
 
@@ -87,21 +87,6 @@ def setup_compilation_cache() -> None:
     jax.config.update("jax_compilation_cache_dir", where)
 
 
-def environment_info() -> dict[str, Any]:
-    import jax
-    import mujoco
-    from walkerjax.reporting import package_version
-    info = {"jax_version": jax.__version__, "mujoco_version": mujoco.__version__}
-    for key, dist in (("mujoco_mjx_version", "mujoco-mjx"), ("walkerjax_version", "walkerjax")):
-        if (v := package_version(dist)) is not None:       # None: not installed (a source tree)
-            info[key] = v
-    dev = jax.devices()[0]
-    kind = str(getattr(dev, "device_kind", dev.platform))
-    info["device"] = dev.platform if kind.lower() == dev.platform else f"{dev.platform} ({kind})"
-    info["device_count"] = jax.device_count()
-    return info
-
-
 def print_table(title: str, rows: Sequence[tuple[str, str]]) -> None:
     width = max(len(k) for k, _ in rows)
     vwidth = max(len(v) for _, v in rows)
@@ -166,7 +151,7 @@ def cmd_expert(args) -> int:
                          f"an expert: {', '.join(with_expert) or 'none'}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    info = environment_info()
+    info = short_run_info()
     log(f"env {args.env} ({env.dt * 1000:g} ms control step, "
         f"{evaluation.episode_length(env)} steps per episode) on {info['device']}; the first "
         "MJX compile takes ~30 s on CPU, later runs hit the compilation cache")

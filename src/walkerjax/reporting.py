@@ -80,6 +80,25 @@ def run_info() -> dict:
     }
 
 
+# The run_info entries an evaluation's result.json records, and its names for them.
+_SHORT_NAMES = {"jax": "jax_version", "mujoco": "mujoco_version",
+                "mujoco_mjx": "mujoco_mjx_version", "walkerjax": "walkerjax_version"}
+
+
+def short_run_info(info: dict | None = None) -> dict:
+    """The versions and device that ``walkerjax expert``'s result.json records, from ``info``
+    (default: :func:`run_info` now): ``jax_version``, ``mujoco_version``, ``mujoco_mjx_version``
+    and ``walkerjax_version`` (the last two where installed), ``device`` (the platform, with the
+    device kind where that says more, e.g. ``"gpu (NVIDIA H100 80GB HBM3)"``) and
+    ``device_count``."""
+    info = run_info() if info is None else info
+    out = {name: info[key] for key, name in _SHORT_NAMES.items() if info.get(key) is not None}
+    backend, kind = info["backend"], str(info["device"])
+    out["device"] = backend if kind.lower() == backend else f"{backend} ({kind})"
+    out["device_count"] = info["device_count"]
+    return out
+
+
 class ProgressPrinter:
     """One line per segment: steps, return, distance, steps/s and ETA (from this process's rate,
     so a resumed run's ETA ignores the ``start_steps`` done before it), on stderr; with
