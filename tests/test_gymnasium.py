@@ -7,7 +7,6 @@ from seed ``SEED`` and zero action (survives to the limit) from ``SEED + 1``, so
 programs give a termination and a truncation.
 """
 
-import subprocess
 import sys
 import warnings
 
@@ -15,6 +14,7 @@ import gymnasium
 import jax
 import numpy as np
 import pytest
+from watched import run_watched
 from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import AutoresetMode
 
@@ -72,7 +72,8 @@ def test_reference_case_ends_both_ways(reference):
 
 def test_importing_walkerjax_does_not_import_gymnasium():
     code = "import sys, walkerjax; assert 'gymnasium' not in sys.modules, 'gymnasium imported'"
-    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+    got = run_watched([sys.executable, "-c", code])
+    assert got.returncode == 0 and not got.stalled, got.report()
 
 
 def test_registered_ids_spaces_and_limits():

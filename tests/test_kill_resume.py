@@ -20,6 +20,7 @@ from pathlib import Path
 
 import jax
 import numpy as np
+from watched import STALL_S, run_watched
 
 from walkerjax import checkpoint as ckpt
 from walkerjax.train import load_run
@@ -54,8 +55,8 @@ def _metrics(run: Path) -> list[dict]:
 
 def test_twenty_kills_and_resumes_end_as_the_uninterrupted_run(tmp_path):
     ref = tmp_path / "uninterrupted"
-    done = subprocess.run(_command(ref), env=_env(), capture_output=True, text=True)
-    assert done.returncode == 0, done.stderr[-2000:]
+    done = run_watched(_command(ref), env=_env())
+    assert done.returncode == 0 and not done.stalled, done.report()
 
     run, rng = tmp_path / "killed", random.Random(0)
     kills = during_save = 0
@@ -63,8 +64,12 @@ def test_twenty_kills_and_resumes_end_as_the_uninterrupted_run(tmp_path):
         resume = ["--resume"] if ckpt.latest(run) else (["--force"] if run.exists() else [])
         before = _saves(run)
         proc = subprocess.Popen(_command(run, *resume), env=_env(), stdout=subprocess.DEVNULL,
-                                stderr=subprocess.PIPE, text=True)
+                                stderr=subprocess.DEVNULL)
+        started = time.monotonic()
         while _saves(run) == before and proc.poll() is None:   # until training has begun
+            if time.monotonic() - started > STALL_S:            # start-up is well under a minute
+                proc.kill()
+                raise AssertionError(f"no checkpoint {STALL_S:.0f} s after a restart: hung")
             time.sleep(0.005)
         time.sleep(rng.uniform(0.0, 0.25))
         if proc.poll() is not None:
@@ -75,8 +80,8 @@ def test_twenty_kills_and_resumes_end_as_the_uninterrupted_run(tmp_path):
         during_save += any(not ckpt.complete(run / "checkpoints" / n) for n in _saves(run))
     assert kills == KILLS, f"the run finished after {kills} kills; give it more segments"
 
-    last = subprocess.run(_command(run, "--resume"), env=_env(), capture_output=True, text=True)
-    assert last.returncode == 0, last.stderr[-2000:]
+    last = run_watched(_command(run, "--resume"), env=_env())
+    assert last.returncode == 0 and not last.stalled, last.report()
     assert during_save >= 3, f"only {during_save} of {KILLS} kills interrupted a save"
 
     assert _metrics(run) == _metrics(ref)                       # every iteration, bit for bit

@@ -1,8 +1,9 @@
 """The sweep's job axis sharded over several devices gives the single-device results.
 
 The multi-device part runs in a subprocess with ``XLA_FLAGS=--xla_force_host_platform_device_count=4``
-(this pytest process has already initialised JAX with one CPU device). A hang fails the test
-through the subprocess timeout (and a faulthandler traceback dumped shortly before it).
+(this pytest process has already initialised JAX with one CPU device). It prints a progress line
+per segment and compilation; a hang is a stretch without any (``tests/watched.py``), which fails
+the test with the child's Python stacks, however long the whole run takes on a loaded machine.
 
 The networks are 16 wide on purpose: with jaxlib 0.10.2, emulated CPU devices running batched
 LAPACK calls (orthogonal init's QR) big enough to be split over XLA:CPU's thread pool can
@@ -13,23 +14,22 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
 import sys
 import textwrap
 from pathlib import Path
 
 import pytest
+from watched import run_watched
 
 from walkerjax.sweep import slice_jobs
 
 REPO = Path(__file__).resolve().parents[1]
 N_DEVICES = 4
-TIMEOUT_S = 420          # generous for a cold compilation cache on 2 busy cores; ~1 min when warm
 RTOL, ATOL = 1e-5, 1e-6
 
 SCRIPT = textwrap.dedent(r'''
-    import faulthandler, json, os, sys, time
-    faulthandler.dump_traceback_later(int(os.environ["WJ_HANG_S"]), exit=True)
+    import faulthandler, json, os, signal, sys, time
+    faulthandler.register(signal.SIGUSR1)        # the watcher's request for stacks on a stall
     import jax
     jax.config.update("jax_compilation_cache_dir", os.environ["WJ_CACHE"])
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
@@ -56,7 +56,8 @@ SCRIPT = textwrap.dedent(r'''
                      ("sharded", dict()),                          # devices=None: all 4
                      ("sharded_chunked", dict(chunk_size=5))):     # chunks of 5 -> 8 and 1 -> 4
         t = time.perf_counter()
-        r = sw.sweep(cfg, grid, progress=False, **kw)
+        print(f"sweep {name}", flush=True)
+        r = sw.sweep(cfg, grid, progress=True, **kw)
         times[name] = time.perf_counter() - t
         out[name] = {"rows": r.rows,
                      "metrics": [{k: np.asarray(v, float).tolist() for k, v in m.items()}
@@ -72,17 +73,11 @@ def sharded_runs():
                         f" --xla_force_host_platform_device_count={N_DEVICES}").strip()
     env["JAX_PLATFORMS"] = "cpu"
     env["PYTHONPATH"] = os.pathsep.join([str(REPO / "src")] + [p for p in [env.get("PYTHONPATH")] if p])
-    env.update(WJ_CACHE=str(REPO / ".jax_cache"), WJ_NDEV=str(N_DEVICES), WJ_HANG_S=str(TIMEOUT_S - 20))
+    env.update(WJ_CACHE=str(REPO / ".jax_cache"), WJ_NDEV=str(N_DEVICES))
     (REPO / ".jax_cache").mkdir(exist_ok=True)
-    try:
-        proc = subprocess.run([sys.executable, "-X", "faulthandler", "-c", SCRIPT], env=env,
-                              cwd=REPO, capture_output=True, text=True, timeout=TIMEOUT_S)
-    except subprocess.TimeoutExpired as e:
-        pytest.fail(f"sharded sweep subprocess hung (> {TIMEOUT_S} s)\nstdout:\n{e.stdout}\n"
-                    f"stderr:\n{e.stderr}")
+    proc = run_watched([sys.executable, "-X", "faulthandler", "-c", SCRIPT], env=env, cwd=REPO)
     line = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]
-    assert proc.returncode == 0 and line, (f"subprocess failed (rc {proc.returncode})\n"
-                                           f"stdout:\n{proc.stdout[-4000:]}\nstderr:\n{proc.stderr[-8000:]}")
+    assert not proc.stalled and proc.returncode == 0 and line, proc.report()
     return json.loads(line[-1][len("RESULT "):])
 
 
