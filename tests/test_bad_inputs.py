@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from walkerjax import cli, evaluation
+from walkerjax import cli, evaluation, reports
 from walkerjax.config import ConfigError, TrainConfig
 from walkerjax.config_io import from_dict
 
@@ -298,7 +298,7 @@ def test_train_that_diverges_exits_1_without_evaluating(tmp_path, monkeypatch, c
                                      bc_metrics={}, params={"policy": {"w": np.full(3, np.nan)}})
 
     monkeypatch.setattr(train_mod, "train", fake_train)
-    monkeypatch.setattr(cli, "_evaluate_run", lambda *a, **k: pytest.fail("evaluated"))
+    monkeypatch.setattr(reports, "evaluate_run", lambda *a, **k: pytest.fail("evaluated"))
     capsys.readouterr()
     assert cli.main(["train", PW, "--set", *SET, "--out", str(tmp_path / "run")]) == 1
     err = capsys.readouterr().err.strip().splitlines()

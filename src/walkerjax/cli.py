@@ -17,7 +17,6 @@ from typing import Any, Callable, Sequence
 
 from walkerjax.config import ConfigError
 from walkerjax.config_io import parse_axis, parse_pairs
-from walkerjax.reporting import short_run_info, write_json
 
 PROG = "walkerjax"
 
@@ -139,7 +138,7 @@ def cmd_expert(args) -> int:
     check_env_options(args.env, overrides, episode_seconds=args.seconds)
     setup_compilation_cache()
 
-    from walkerjax import evaluation, viz
+    from walkerjax import evaluation, reports
 
     try:
         env = evaluation.get_eval_env(args.env, args.seconds, **overrides)
@@ -149,91 +148,20 @@ def cmd_expert(args) -> int:
         with_expert = [n for n in available() if _has_expert(n)]
         raise UsageError(f"env {args.env!r} has no expert controller (expert_action); envs with "
                          f"an expert: {', '.join(with_expert) or 'none'}")
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    info = short_run_info()
-    log(f"env {args.env} ({env.dt * 1000:g} ms control step, "
-        f"{evaluation.episode_length(env)} steps per episode) on {info['device']}; the first "
-        "MJX compile takes ~30 s on CPU, later runs hit the compilation cache")
-    t0 = time.perf_counter()
-    summary, traj = evaluation.evaluate(args.env, "expert", episodes=args.episodes,
-                                        seed=args.seed, env_overrides=overrides,
-                                        record_qpos=True, episode_seconds=args.seconds, log=log)
-    elapsed = time.perf_counter() - t0
-    dt = summary["dt"]
-
-    result = _summary_entries(summary)
-    result.update(env=args.env, seed=args.seed, policy="expert", dt=dt,
-                  episode_seconds=float(evaluation.episode_length(env) * dt),
-                  overrides={k: (v if isinstance(v, (int, float, str, bool, type(None)))
-                                 else repr(v)) for k, v in overrides.items()},
-                  **info, eval_seconds=round(elapsed, 2))
-    print_table(f"{args.env} expert, {args.episodes} episodes (seed {args.seed})", [
-        ("episodes", f"{result['episodes']}"),
-        *_summary_rows(result),
-        ("mean episode length [s]", f"{result['mean_length_s']:.2f}"),
-        ("wall time (compile + rollout) [s]", f"{elapsed:.1f}"),
-    ])
-
-    gait = viz.gait_figure(traj, dt, 0, out / "gait.png", model=env,
-                           title=f"{args.env}: expert, episode 0 (seed {args.seed})")
-    log(f"wrote {gait}")
-    if args.video != "none":
-        result.update(_write_video(env, traj, dt, out / "episode", args.video, args.render,
-                                   fps=args.fps, title=f"{args.env} expert, episode 0"))
-    write_json(out / "result.json", result)
-    log(f"wrote {out / 'result.json'}")
+    _report(reports.expert_report, args.env, args.out, episodes=args.episodes, seed=args.seed,
+            seconds=args.seconds, overrides=overrides, video=args.video, render=args.render,
+            fps=args.fps)
     return 0
 
 
-def _summary_entries(summary: dict) -> dict:
-    """The result.json entries of an :func:`walkerjax.evaluation.summarize` dict (with the
-    finish rate of envs that have a finish line)."""
-    from walkerjax import evaluation
-    keys = evaluation.SUMMARY_KEYS + (("finish_rate",) if "finish_rate" in summary else ())
-    return {k: summary[k] for k in keys}
-
-
-def _summary_rows(result: dict) -> list[tuple[str, str]]:
-    """The table rows of an evaluation's result.json entries: distance, speed, falls, the finish
-    rate where there is a finish line, return."""
-    rows = [("mean distance [m]", f"{result['mean_distance']:.3f} +- {result['std_distance']:.3f}"),
-            ("mean speed [m/s]", f"{result['mean_speed']:.3f}"),
-            ("fall rate", f"{result['fall_rate']:.1%}")]
-    if "finish_rate" in result:
-        rows.append(("finish rate", f"{result['finish_rate']:.1%}"))
-    return rows + [("mean return", f"{result['mean_return']:.3f}")]
-
-
-def _write_video(env, traj, dt: float, stem: Path, video: str, render: str = "auto", *,
-                 fps: float = 30.0, title: str | None = None) -> dict:
-    """Renders episode 0 of ``traj`` to ``stem.gif``/``.mp4`` (with its terrain, if the env keeps
-    one: the bipedal walkers); returns the result.json entries."""
-    import numpy as np
-
-    from walkerjax import viz
-    n = int(np.asarray(traj["alive"])[:, 0].sum())
-    qpos = np.concatenate([traj["qpos0"][0][None], traj["qpos"][:n, 0]])
-    terrain = traj.get("terrain")
-    if terrain is not None:     # episode 0's course (a NamedTuple of arrays, leading env axis)
-        terrain = type(terrain)(*(np.asarray(a)[0] for a in terrain))
-    suffix = ".gif" if video == "gif" else ".mp4"
-    if suffix == ".mp4" and not viz.mp4_available():
-        if video == "mp4":
-            log("no ffmpeg writer (pip install imageio-ffmpeg) - writing a GIF instead")
-    log(f"rendering episode 0 ({n * dt:.1f} s)...")
-    t1 = time.perf_counter()
+def _report(run: Callable[..., dict], *args, **kwargs) -> dict:
+    """``run(*args, **kwargs)``, a :mod:`walkerjax.reports` function, with the status lines and
+    table printed; a video that cannot be rendered (``--render gl`` without GL) is a usage error."""
+    from walkerjax.reports import VideoError
     try:
-        path = viz.render_video(env, qpos, stem.with_suffix(suffix), fps=fps, method=render,
-                                terrain=terrain, title=title)
-    except RuntimeError as e:
+        return run(*args, log=log, table=print_table, **kwargs)
+    except VideoError as e:
         raise UsageError(str(e)) from None
-    method = viz.last_render_method
-    how = (f"MuJoCo OpenGL renderer, MUJOCO_GL={method[3:]}" if method.startswith("gl:")
-           else "matplotlib 2-D view: terrain, walker, lidar" if method == "bipedal2d"
-           else "matplotlib stick figure")
-    log(f"wrote {path} ({how}; {time.perf_counter() - t1:.1f} s)")
-    return {"video": os.path.basename(path), "video_renderer": method, "video_fps": fps}
 
 
 def _has_expert(name: str) -> bool:
@@ -413,46 +341,9 @@ def cmd_train(args) -> int:
               f"{cfg.out_dir}/metrics.csv)", file=sys.stderr, flush=True)
         return 1
     if args.eval_episodes > 0:
-        params, which = result.params, {}
-        if result.best_params is not None:      # eval_every: the best of the evaluations
-            from walkerjax.best_on_eval import best_of
-            best = best_of(result.evals)
-            params, which = result.best_params, {"params": "best_params",
-                                                 "best_segment": best["segment"]}
-            log(f"evaluating best_params/, the best policy evaluated during training (after "
-                f"segment {best['segment']} of {cfg.num_segments}); the final one is in params/")
-        _evaluate_run(result.program, params, Path(cfg.out_dir), args.eval_episodes, args.video,
-                      extra=which)
+        from walkerjax import reports
+        _report(reports.evaluate_trained, result, episodes=args.eval_episodes, video=args.video)
     return 0
-
-
-def _evaluate_run(program, params, out: Path, episodes: int, video: str, seed: int = 1,
-                  extra: dict | None = None) -> dict:
-    """Evaluates ``params`` and writes eval.json (with ``extra``: which params they are),
-    eval_gait.png and the video into ``out``."""
-    from walkerjax import evaluation, viz
-    cfg = program.config
-    policy = program.policy_fn(params)
-    log(f"evaluating the deterministic policy on {episodes} episodes...")
-    summary, traj = evaluation.evaluate(cfg.env, policy, episodes=episodes, seed=seed,
-                                        env_overrides=dict(cfg.env_overrides), record_qpos=True,
-                                        episode_seconds=cfg.episode_seconds, log=log)
-    result = _summary_entries(summary)
-    result.update(seed=seed, **(extra or {}))
-    if summary.get("nonfinite_rate", 0) > 0:
-        result["nonfinite_rate"] = summary["nonfinite_rate"]
-        log(f"the policy output NaN or inf in {summary['nonfinite_rate']:.0%} of the episodes; "
-            "those episodes end there and count as falls")
-    print_table(f"evaluation, {episodes} episodes", _summary_rows(result))
-    out.mkdir(parents=True, exist_ok=True)
-    env = evaluation.get_eval_env(cfg.env, cfg.episode_seconds, **dict(cfg.env_overrides))
-    viz.gait_figure(traj, summary["dt"], 0, out / "eval_gait.png", model=env, title=f"{cfg.env}: policy")
-    if video != "none":
-        result.update(_write_video(env, traj, summary["dt"], out / "eval_episode", video,
-                                   title=f"{cfg.env}: policy, episode 0"))
-    write_json(out / "eval.json", result)
-    log(f"wrote {out / 'eval.json'}, {out / 'eval_gait.png'}" + (f", {out / result['video']}" if "video" in result else ""))
-    return result
 
 
 def _add_sweep(sub) -> None:
@@ -587,7 +478,7 @@ def cmd_eval(args) -> int:
     if not 0 <= args.seed < 2 ** 32:
         raise UsageError(f"--seed must be in [0, 2**32), got {args.seed}")
     run_dir = Path(args.run_dir)
-    from walkerjax.train import NoRunError, load_checkpoint, load_run, read_run_config
+    from walkerjax.train import NoRunError, read_run_config
     if not args.checkpoint and (not (run_dir / "config.json").is_file()
                                 or not (run_dir / "params").is_dir()):
         raise NoRunError(f"{run_dir} holds no finished run (config.json and params/); "
@@ -600,16 +491,10 @@ def cmd_eval(args) -> int:
         read_run_config(run_dir).check_env()
     out = _eval_out(run_dir, args.name, args.force)
     setup_compilation_cache()
-    extra = {}
-    if args.checkpoint:
-        program, params, segment = load_checkpoint(run_dir)
-        log(f"evaluating the checkpoint after segment {segment} of {program.config.num_segments}")
-        extra = {"params": "checkpoint", "segment": segment}
-    else:
-        program, params = load_run(run_dir, BEST_DIR if args.best else "params")
-        if args.best:
-            extra = {"params": BEST_DIR}
-    _evaluate_run(program, params, out, args.episodes, args.video, args.seed, extra=extra)
+    from walkerjax import reports
+    which = "checkpoint" if args.checkpoint else "best" if args.best else "params"
+    _report(reports.evaluate_saved, run_dir, out, which, episodes=args.episodes,
+            video=args.video, seed=args.seed)
     return 0
 
 
