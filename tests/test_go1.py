@@ -137,7 +137,7 @@ def rollouts():
                 q = s.pipeline_state.qpos
                 return s, {"x": q[0], "z": q[2], "upz": 1 - 2 * (q[4] ** 2 + q[5] ** 2), "done": s.done,
                            "reward": s.reward, "vx": s.metrics["forward_velocity"],
-                           "contacts": raw.foot_contacts(s.pipeline_state), "obs": s.obs,
+                           "contacts": raw.foot_contact(s.pipeline_state), "obs": s.obs,
                            "steps": s.info["steps"], "ctrl_step": s.info["ctrl_step"]}
 
             return state.obs, jax.lax.scan(body, state, None, length=steps)[1]

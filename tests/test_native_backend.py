@@ -137,7 +137,7 @@ def test_go1_native_tracks_mjx_jax_and_mj_step():
                 s = env.step(s, a)
                 d = s.pipeline_state
                 return s, {"qpos": d.qpos, "qvel": d.qvel, "ctrl": ctrl,
-                           "contacts": env.unwrapped.foot_contacts(d)}
+                           "contacts": env.unwrapped.foot_contact(d)}
             return s.pipeline_state, jax.lax.scan(body, s, None, length=GO1_STEPS)[1]
         return run
 

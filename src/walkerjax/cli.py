@@ -144,7 +144,7 @@ def cmd_expert(args) -> int:
         env = evaluation.get_eval_env(args.env, args.seconds, **overrides)
     except (ValueError, TypeError) as e:
         raise UsageError(str(e).splitlines()[0]) from None
-    if not callable(getattr(env.unwrapped, "expert_action", None)):
+    if env.unwrapped.expert_action is None:
         with_expert = [n for n in available() if _has_expert(n)]
         raise UsageError(f"env {args.env!r} has no expert controller (expert_action); envs with "
                          f"an expert: {', '.join(with_expert) or 'none'}")

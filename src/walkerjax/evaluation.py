@@ -31,10 +31,10 @@ key                    shape        meaning
 ``terrain``            pytree (N..) the episode's course, if the env keeps ``info["terrain"]``
 =====================  ===========  ======================================================
 
-Contact signal: an env may define ``state_foot_contact(state)`` (from the whole env State, e.g. its
-observation), or ``foot_contact(data)`` / ``foot_contacts(data)`` -> (F,) (any dtype, nonzero = contact);
-otherwise, if it has ``foot_heights(data)``, contact is ``height < threshold`` with the threshold
-from ``env.foot_contact_height`` or the expert's ``expert_params.contact_height``.
+Contact signal, from the env's declared capabilities (:data:`walkerjax.envs.base.CAPABILITIES`):
+``state_foot_contact(state)`` (from the whole env State, e.g. its observation), else
+``foot_contact(data)`` -> (F,) (any dtype, nonzero = contact), else, if the env has
+``foot_heights(data)`` and ``foot_contact_height``, ``height < foot_contact_height``.
 
 Compiled programs are cached per (env object, policy structure, shapes); a policy that is a pytree
 (an ``equinox.Module`` or ``jax.tree_util.Partial`` holding its weights) has its arrays traced, so
@@ -53,7 +53,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from walkerjax.envs import make_env
-from walkerjax.envs.base import Env, State
+from walkerjax.envs.base import Env, State, check_protocol
 from walkerjax.envs.wrappers import AutoResetWrapper, EpisodeWrapper, VmapWrapper
 
 PolicyFn = Callable[[State], jax.Array]
@@ -79,6 +79,7 @@ def _wrapper_chain(env: Env):
 
 
 def _check_env(env: Env) -> None:
+    check_protocol(env)
     for e in _wrapper_chain(env):
         if isinstance(e, AutoResetWrapper):
             raise ValueError("rollout needs an env without auto-reset: build it with "
@@ -97,15 +98,12 @@ def episode_length(env: Env) -> int | None:
 
 
 def _contact_fns(raw: Env):
-    """(heights_fn, contact_fn) of an env, either None when the env does not provide it."""
-    heights = getattr(raw, "foot_heights", None)
-    contact = getattr(raw, "foot_contact", None) or getattr(raw, "foot_contacts", None)
-    if contact is None and heights is not None:
-        thr = getattr(raw, "foot_contact_height", None)
-        if thr is None:
-            thr = getattr(getattr(raw, "expert_params", None), "contact_height", None)
-        if thr is not None:
-            contact = lambda data, _t=float(thr): heights(data) < _t  # noqa: E731
+    """(heights_fn, contact_fn) of a raw env (its declared capabilities), either None when the
+    env does not have it; contact from heights below ``foot_contact_height`` when the env has
+    heights and that threshold but no ``foot_contact``."""
+    heights, contact, thr = raw.foot_heights, raw.foot_contact, raw.foot_contact_height
+    if contact is None and heights is not None and thr is not None:
+        contact = lambda data, _t=float(thr): heights(data) < _t  # noqa: E731
     return heights, contact
 
 
@@ -134,7 +132,7 @@ def _freeze(new: State, old: State, keep: jax.Array) -> State:
 def _build_program(env: Env, policy_static, num_envs: int, num_steps: int, record_qpos: bool):
     raw = env.unwrapped
     heights_fn, contact_fn = _contact_fns(raw)
-    state_contact_fn = getattr(raw, "state_foot_contact", None)
+    state_contact_fn = raw.state_foot_contact
 
     def one_step(policy, state: State, alive: jax.Array):
         action = policy(state)
@@ -323,7 +321,7 @@ def evaluate(env_name: str, policy_fn: PolicyFn | str = "expert", episodes: int 
     if isinstance(policy_fn, str):
         if policy_fn != "expert":
             raise ValueError(f"unknown policy {policy_fn!r}: pass a callable or 'expert'")
-        if not callable(getattr(env.unwrapped, "expert_action", None)):
+        if env.unwrapped.expert_action is None:
             raise ValueError(f"env {env_name!r} has no expert_action")
         policy_fn = env.unwrapped.expert_action
     traj = rollout(env, policy_fn, jax.random.key(seed), episodes, record_qpos=record_qpos,

@@ -48,7 +48,23 @@ class State:
 
 
 class Env:
-    """Interface every walkerjax environment (and wrapper) implements."""
+    """The env protocol that training and evaluation rely on (Brax's ``reset``/``step`` on a
+    :class:`State` pytree), implemented by every walkerjax env and wrapper.
+
+    Required: :meth:`reset`, :meth:`step`, :attr:`observation_size`, :attr:`action_size`,
+    :attr:`dt`, :attr:`unwrapped`, and :attr:`metric_names`, the ``State.metrics`` keys that
+    reset and step report (``x_position`` at least: distances). The capabilities named in
+    :data:`CAPABILITIES` are optional: each is ``None`` (absent) here, for an env to define;
+    wrappers read them from the raw env. :func:`check_protocol` checks an env against all of it
+    before anything compiles.
+    """
+
+    metric_names: tuple[str, ...] = ("x_position", "forward_velocity")
+    expert_action: Callable[[State], jax.Array] | None = None
+    foot_heights: Callable[[Any], jax.Array] | None = None
+    foot_contact: Callable[[Any], jax.Array] | None = None
+    foot_contact_height: float | None = None
+    state_foot_contact: Callable[[State], jax.Array] | None = None
 
     def reset(self, key: jax.Array) -> State:
         raise NotImplementedError
@@ -72,6 +88,47 @@ class Env:
     @property
     def unwrapped(self) -> "Env":
         return self
+
+
+# Optional capabilities of a raw env, and what each must be when present (not None):
+CAPABILITIES = {
+    "expert_action": "a method State -> action (a built-in expert: behaviour cloning, imitation, "
+                     "'walkerjax expert')",
+    "foot_heights": "a method physics data -> (F,) foot heights [m] (gait figures, contacts)",
+    "foot_contact": "a method physics data -> (F,) foot-ground contact, nonzero = contact",
+    "foot_contact_height": "a number: foot height [m] below which a foot touches the ground "
+                           "(contacts from foot_heights when there is no foot_contact)",
+    "state_foot_contact": "a method State -> (F,) contact (from the whole State, e.g. the obs)",
+}
+
+
+def check_protocol(env: Env) -> Env:
+    """Raises ``TypeError`` naming what ``env`` lacks of the :class:`Env` protocol (required
+    members, :data:`CAPABILITIES` of the wrong kind, ``metric_names`` that are not strings);
+    returns ``env``."""
+    raw = getattr(env, "unwrapped", None)
+    name = type(raw if raw is not None else env).__name__
+    missing = [m for m in ("reset", "step", "observation_size", "action_size", "dt", "unwrapped")
+               if not hasattr(env, m)]
+    if missing or not isinstance(raw, Env):
+        raise TypeError(f"env {name} does not implement walkerjax.envs.base.Env: "
+                        f"{'missing ' + ', '.join(missing) if missing else 'unwrapped is not an Env'}")
+    for size in ("observation_size", "action_size"):
+        if not (isinstance(getattr(env, size), int) and getattr(env, size) >= 1):
+            raise TypeError(f"env {name}: {size} must be a positive int, got {getattr(env, size)!r}")
+    if not float(env.dt) > 0:
+        raise TypeError(f"env {name}: dt must be > 0 s, got {env.dt!r}")
+    for cap, what in CAPABILITIES.items():
+        v = getattr(raw, cap, None)
+        ok = v is None or (isinstance(v, (int, float)) and v > 0 if cap == "foot_contact_height"
+                           else callable(v))
+        if not ok:
+            raise TypeError(f"env {name}: {cap}={v!r} must be None (absent) or {what}")
+    names = getattr(raw, "metric_names", ())
+    if not (isinstance(names, tuple) and all(isinstance(n, str) for n in names)):
+        raise TypeError(f"env {name}: metric_names must be a tuple of State.metrics keys, got "
+                        f"{names!r}")
+    return env
 
 
 class MjxEnv(Env):

@@ -216,6 +216,7 @@ class BipedalWalker(MjxEnv):
 
     observation_size = 24
     action_size = 4
+    metric_names = ("x_position", "forward_velocity", "fell", "finished", "unstable")
 
     def __init__(self, hardcore: bool = False, substeps: int = 4, iterations: int = 4,
                  ls_iterations: int = 8, backend: str = "jax", warp_worlds: int = 1024):

@@ -71,6 +71,7 @@ class Go1(MjxEnv):
 
     derived_fields = ("geom_xpos",)   # foot heights and contacts (diagnostics, evaluation)
     supports_native = True
+    metric_names = ("x_position", "forward_velocity", "base_height")
 
     def __init__(self, ctrl_hz: int = 20, use_prior: bool = True, residual_scale: float = 0.2,
                  prior_frequency: float = 1.0, target_speed: float = 0.4, phase_obs: bool = False,
@@ -198,11 +199,10 @@ class Go1(MjxEnv):
 
     foot_contact_height = FOOT_RADIUS + CONTACT_TOLERANCE   # foot-centre height of "in contact" [m]
 
-    def foot_contacts(self, data) -> jax.Array:
+    def foot_contact(self, data) -> jax.Array:
         """(4,) 1.0 where a foot touches the floor (sphere bottom within 5 mm of it), FR, FL, RR, RL."""
         return (self.foot_heights(data) < self.foot_contact_height).astype(jnp.float32)
 
-    foot_contact = foot_contacts   # the name walkerjax.evaluation looks for
 
     def _obs(self, data, ctrl_step) -> jax.Array:
         q, v = data.qpos, data.qvel

@@ -85,6 +85,7 @@ class PassiveWalker(MjxEnv):
         self.min_torso_height = min_torso_height
         self.max_pitch = max_pitch
         self.expert_params = expert
+        self.foot_contact_height = expert.contact_height   # the FSM's own contact rule
         self._torso = model.body("torso").id
         self._left_foot = model.body("left_foot").id
         self._right_foot = model.body("right_foot").id

@@ -59,6 +59,14 @@ class Wrapper(Env):
             raise AttributeError(name)
         return getattr(self.env, name)
 
+    # Env declares these None; a wrapper has the wrapped env's.
+    metric_names = property(lambda self: self.env.metric_names)
+    expert_action = property(lambda self: self.env.expert_action)
+    foot_heights = property(lambda self: self.env.foot_heights)
+    foot_contact = property(lambda self: self.env.foot_contact)
+    foot_contact_height = property(lambda self: self.env.foot_contact_height)
+    state_foot_contact = property(lambda self: self.env.state_foot_contact)
+
 
 class EpisodeWrapper(Wrapper):
     """Ends episodes after ``episode_length`` control steps and flags it as truncation.
