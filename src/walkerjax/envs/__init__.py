@@ -5,7 +5,7 @@ from __future__ import annotations
 import inspect
 from typing import Callable
 
-from walkerjax.envs.base import BACKENDS, Env, MjxEnv, State
+from walkerjax.envs.base import BACKENDS, Env, MjxEnv, State, check_protocol
 from walkerjax.envs.wrappers import AutoResetWrapper, EpisodeWrapper, VmapWrapper, Wrapper
 
 # name -> (constructor, default episode length in seconds, default constructor options)
@@ -33,7 +33,8 @@ def make_env(name: str, *, episode_seconds: float | None = None, auto_reset: boo
     """Builds env ``name`` with its keyword ``overrides``, an episode limit and auto-reset.
 
     The returned env acts on one environment; ``jax.vmap`` (or ``VmapWrapper``) batches it. The
-    raw env is ``env.unwrapped``; ``env.mj_model`` is the MuJoCo model.
+    raw env is ``env.unwrapped``; ``env.mj_model`` is the MuJoCo model. An env that breaks the
+    :class:`~walkerjax.envs.base.Env` protocol raises ``TypeError`` naming what it lacks.
     """
     if name not in _REGISTRY:
         raise ValueError(f"unknown env {name!r}; available envs: {', '.join(available())}")
@@ -42,7 +43,7 @@ def make_env(name: str, *, episode_seconds: float | None = None, auto_reset: boo
     unknown = sorted(set(overrides) - allowed)
     if unknown:
         raise ValueError(f"unknown option(s) {unknown} for env {name!r}; allowed: {sorted(allowed)}")
-    env = ctor(**{**defaults, **overrides})
+    env = check_protocol(ctor(**{**defaults, **overrides}))
     seconds = default_seconds if episode_seconds is None else episode_seconds
     if seconds <= 0:
         raise ValueError(f"episode_seconds must be > 0, got {seconds}")
