@@ -24,7 +24,7 @@ from walkerjax.config import TrainConfig
 from walkerjax.envs.passive_walker import PassiveWalker
 from walkerjax.envs.wrappers import VmapWrapper
 from walkerjax.networks import GaussianPolicy, ValueNet
-from walkerjax.training import sgd_epoch
+from walkerjax.algos.base import sgd_epoch
 
 from test_gae import gae_loop
 

@@ -10,7 +10,7 @@ Compiled programs: PPO init + segment (shared by every PPO ``train`` call; the B
 the same program as ``algo="bc"``), the 2-job vmapped sweep program of ``TINY`` (shared with the
 CLI sweep) and of its ``policy_hidden=(8,)`` variant, BC init, TRPO init + segment,
 reward-normalised PPO (``NORM``) init + segment, its warm-started transfer (``warm_config``)
-init + segment + rollout and 2-job sweep, and ``_ppo_update`` alone (twice: the clip-epsilon
+init + segment + rollout and 2-job sweep, and the PPO update alone (twice: the clip-epsilon
 schedule and the does-it-learn check). The sweep fixture counts XLA compilations with a
 ``jax.monitoring`` listener.
 """
@@ -32,7 +32,8 @@ import numpy as np
 import pytest
 
 from walkerjax import checkpoint as ckpt
-from walkerjax import normalization, training
+from walkerjax import normalization, rollout
+from walkerjax.algos import base, ppo
 from walkerjax.algos.ppo import PPOBatch
 from walkerjax.config import TrainConfig
 from walkerjax.config_io import from_dict
@@ -467,24 +468,24 @@ def test_reward_normalisation_keeps_raw_episode_metrics(norm_run, base_run):
 
 @pytest.mark.parametrize("kind", ["linear", "cosine"])
 def test_ppo_receives_the_scheduled_clip_eps(kind, monkeypatch):
-    seen_by_loss = training.ppo_loss
+    seen_by_loss = ppo.ppo_loss
 
     def spy(*args, clip_eps, **kwargs):       # reports the clip epsilon the PPO loss was given
         loss, metrics = seen_by_loss(*args, clip_eps=clip_eps, **kwargs)
         return loss, dict(metrics, loss_clip_eps=clip_eps)
 
-    monkeypatch.setattr(training, "ppo_loss", spy)
+    monkeypatch.setattr(ppo, "ppo_loss", spy)
     program = Program(BASE.replace(clip_schedule=kind, clip_eps=0.3, clip_eps_final=0.1))
     hp = program.config.hparams()
     policy, value = (eqx.filter(m, eqx.is_array)
                      for m in program._make_networks(jax.random.PRNGKey(0)))
-    opt_state = training._adam(hp.max_grad_norm, hp.learning_rate).init((policy, value))
+    opt_state = base.adam(hp.max_grad_norm, hp.learning_rate).init((policy, value))
     ts = TrainState(policy, value, opt_state, *[None] * (len(TrainState._fields) - 3))
     n, k = BASE.batch_size, jax.random.split(jax.random.PRNGKey(1), 4)
     batch = PPOBatch(jax.random.normal(k[0], (n, 11)), jax.random.normal(k[1], (n, 3)),
                      jax.random.normal(k[2], (n,)) - 3, jax.random.normal(k[3], (n,)),
                      jnp.zeros(n), jnp.zeros((n, 3)))
-    update = jax.jit(lambda p: program._ppo_update(ts, batch, hp, hp.learning_rate, p, k[0])[1])
+    update = jax.jit(lambda p: ppo.update(program, ts, batch, hp, hp.learning_rate, p, k[0])[1])
     for p, closed_form in ((0.0, 0.3), (0.5, 0.2), (1.0, 0.1)):   # start, middle, end
         if kind == "cosine":
             closed_form = 0.1 + (0.3 - 0.1) * 0.5 * (1 + math.cos(math.pi * p))
@@ -503,7 +504,7 @@ def test_ppo_update_moves_the_policy_towards_positive_advantages():
     hp = BASE.replace(beta0=0.0, ent_coef=0.0, ent_coef_final=0.0).hparams()   # surrogate only
     policy, value = (eqx.filter(m, eqx.is_array)
                      for m in program._make_networks(jax.random.PRNGKey(0)))
-    opt_state = training._adam(hp.max_grad_norm, hp.learning_rate).init((policy, value))
+    opt_state = base.adam(hp.max_grad_norm, hp.learning_rate).init((policy, value))
     ts = TrainState(policy, value, opt_state, *[None] * (len(TrainState._fields) - 3))
     n, half = BASE.batch_size, BASE.batch_size // 2
     obs = jnp.tile(jax.random.normal(jax.random.PRNGKey(1), (11,)), (n, 1))
@@ -523,8 +524,8 @@ def test_ppo_update_moves_the_policy_towards_positive_advantages():
     old_lp = jax.vmap(program.policy(policy).dist)(obs).log_prob(jnp.asarray(raw, jnp.float32))
     batch = PPOBatch(obs, jnp.asarray(raw, jnp.float32), old_lp, jnp.asarray(adv, jnp.float32),
                      jnp.zeros(n), jnp.zeros((n, 3)))
-    new_ts, m = jax.jit(lambda t: program._ppo_update(t, batch, hp, hp.learning_rate, 0.0,
-                                                      jax.random.PRNGKey(2)))(ts)
+    new_ts, m = jax.jit(lambda t: ppo.update(program, t, batch, hp, hp.learning_rate, 0.0,
+                                             jax.random.PRNGKey(2)))(ts)
     new_loc, new_log_std = loc_log_std(new_ts.policy)
     # d/d(loc, log_std) of mean(A * ratio) at ratio 1 (A standardised: still +-1 here)
     grad_loc = np.mean(adv[:, None] * z, 0) / np.exp(log_std)
@@ -561,7 +562,7 @@ def test_warm_start_restores_the_source_params_exactly(norm_run, source_dir):
 
     # the first rollout acts with them: normalised with the saved obs stats, valued by the saved
     # value net, sampled from the saved policy (and not from fresh ones)
-    _, traj = jax.jit(program._rollout)(state)
+    _, traj = jax.jit(lambda s: rollout.rollout(program, s))(state)
     net = jax.vmap(jax.vmap(program.value(saved["value"])))
     dist = jax.vmap(jax.vmap(program.policy(saved["policy"]).dist))(traj.obs)
     np.testing.assert_allclose(traj.obs, normalization.normalize(saved["obs_stats"], traj.raw_obs),

@@ -1,4 +1,4 @@
-"""The compiled training program: rollout -> GAE -> PPO/TRPO update -> schedules, as pure functions.
+"""The compiled training program: rollout -> reward normalisation -> GAE -> the algorithm's update.
 
 :class:`Program` is built once per *static* configuration. It exposes two pure functions,
 
@@ -9,6 +9,10 @@
 
 both jit-able and vmappable over ``(key, hparams)``: :func:`walkerjax.train` calls them for one
 job, :func:`walkerjax.sweep` vmaps them over a slice of a hyperparameter grid.
+
+One iteration reads top to bottom in :meth:`Program.iteration`, :func:`walkerjax.rollout.rollout`
+and the algorithm's ``update`` (:data:`ALGORITHMS`: ``algos/ppo.py``, ``algos/trpo.py``). Adding
+an algorithm is one module with an :class:`walkerjax.algos.base.Algorithm` and one entry there.
 """
 
 from __future__ import annotations
@@ -19,13 +23,12 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 
-from walkerjax import normalization
-from walkerjax.algos import bc as bc_lib
+from walkerjax import normalization, rollout
+from walkerjax.algos import bc, ppo, trpo
+from walkerjax.algos.base import Algorithm, schedule
 from walkerjax.algos.gae import gae
-from walkerjax.algos.ppo import PPOBatch, ppo_loss, standardize, weighted_mean
-from walkerjax.algos.trpo import trpo_step
+from walkerjax.algos.ppo import PPOBatch
 from walkerjax.config import HParams, TrainConfig
 from walkerjax.envs import make_env
 from walkerjax.networks import GaussianPolicy, ValueNet
@@ -34,8 +37,14 @@ from walkerjax.networks import GaussianPolicy, ValueNet
 # What a run hands on (TrainResult.params, params/ of a run directory, a warm start's source).
 PARAM_KEYS = ("policy", "value", "obs_stats", "reward_stats")
 
+# TrainConfig.algo -> its update. algo="bc" clones in init and trains no further (train and sweep
+# stop after init); its state is laid out as PPO's.
+ALGORITHMS: dict[str, Algorithm] = {"ppo": ppo.PPO, "trpo": trpo.TRPO, "bc": ppo.PPO}
+
 
 class TrainState(NamedTuple):
+    """Everything a training segment carries from one iteration to the next (and checkpoints)."""
+
     policy: Any                    # array leaves of the GaussianPolicy
     value: Any                     # array leaves of the ValueNet
     opt_state: Any
@@ -46,74 +55,6 @@ class TrainState(NamedTuple):
     key: jax.Array
     iteration: jax.Array           # completed training iterations (int32; env steps: with_env_steps)
     episode: dict                  # latest mean return / length / distance of completed episodes
-
-
-class Transition(NamedTuple):
-    obs: jax.Array                 # normalised observation the policy saw
-    raw_obs: jax.Array
-    raw_action: jax.Array
-    log_prob: jax.Array
-    value: jax.Array
-    next_value: jax.Array
-    reward: jax.Array
-    termination: jax.Array
-    done: jax.Array
-    expert_action: jax.Array
-    completed: dict
-    nonfinite: jax.Array           # 1 where the step diverged and the env was reset (no learning)
-
-
-def schedule(kind: str, start, end, progress):
-    """Interpolates from ``start`` to ``end`` over training progress in [0, 1]."""
-    if kind == "constant":
-        return start
-    if kind == "linear":
-        return start + (end - start) * progress
-    if kind == "cosine":
-        return end + (start - end) * 0.5 * (1.0 + jnp.cos(jnp.pi * progress))
-    raise ValueError(f"unknown schedule {kind!r}")
-
-
-def imitation_weight(kind: str, beta0, decay, progress):
-    """beta(t): linear reaches 0 at ``progress = decay``; exponential is beta0 * exp(-progress / decay)."""
-    if kind == "linear":
-        return beta0 * jnp.maximum(0.0, 1.0 - progress / decay)
-    return beta0 * jnp.exp(-progress / decay)
-
-
-def _adam(max_grad_norm, learning_rate):
-    return optax.chain(optax.clip_by_global_norm(max_grad_norm), optax.scale_by_adam(),
-                       optax.scale(-learning_rate))
-
-
-def sgd_epoch(params, opt_state, tx, loss_fn, data, key, minibatches: int):
-    """One epoch of minibatch gradient steps over ``data`` (a pytree with a leading sample axis).
-
-    Samples are shuffled and split into ``minibatches`` equal minibatches (a remainder is dropped);
-    ``loss_fn(params, minibatch, key) -> (loss, metrics)``. Returns the new params and optimiser
-    state, the metrics stacked over minibatches and the number of skipped steps (a step whose
-    gradient holds NaN or inf leaves params and optimiser state as they were, so neither can turn
-    non-finite). PPO, TRPO's value regression and behaviour cloning all train through this loop.
-    """
-    n = jax.tree.leaves(data)[0].shape[0]
-    size = n // minibatches
-    k_perm, k_loss = jax.random.split(key)
-    idx = jax.random.permutation(k_perm, n)[: minibatches * size].reshape(minibatches, size)
-
-    def step(carry, inp):
-        params, opt_state = carry
-        i, k = inp
-        mb = jax.tree.map(lambda x: x[i], data)
-        (_, metrics), grads = jax.value_and_grad(loss_fn, has_aux=True)(params, mb, k)
-        updates, new_opt_state = tx.update(grads, opt_state, params)
-        finite = jnp.stack([jnp.all(jnp.isfinite(g)) for g in jax.tree.leaves(grads)]).all()
-        keep = lambda new, old: jax.tree.map(lambda a, b: jnp.where(finite, a, b), new, old)
-        params = keep(optax.apply_updates(params, updates), params)
-        return (params, keep(new_opt_state, opt_state)), (metrics, 1.0 - finite.astype(jnp.float32))
-
-    (params, opt_state), (metrics, skipped) = jax.lax.scan(
-        step, (params, opt_state), (idx, jax.random.split(k_loss, minibatches)))
-    return params, opt_state, metrics, jnp.sum(skipped)
 
 
 class Program:
@@ -127,13 +68,14 @@ class Program:
             overrides.setdefault("warp_worlds", c.num_envs)
         self.env = make_env(c.env, backend=c.backend, episode_seconds=c.episode_seconds, **overrides)
         self.has_expert = hasattr(self.env.unwrapped, "expert_action")
-        if c.bc_init or c.algo == "bc":
-            if not self.has_expert:
-                raise ValueError(f"TrainConfig.bc_init/algo='bc' needs an env with an expert; "
-                                 f"{c.env!r} has none")
+        self.clones = c.bc_init or c.algo == "bc"       # behaviour cloning in init
+        if self.clones and not self.has_expert:
+            raise ValueError(f"TrainConfig.bc_init/algo='bc' needs an env with an expert; "
+                             f"{c.env!r} has none")
         policy, value = self._make_networks(jax.random.PRNGKey(0))
         _, self._policy_static = eqx.partition(policy, eqx.is_array)
         _, self._value_static = eqx.partition(value, eqx.is_array)
+        self.algorithm = ALGORITHMS[c.algo]
         self.iterations_per_segment = c.iterations_per_segment
         self.total_iterations = c.iterations
 
@@ -168,12 +110,9 @@ class Program:
         else:
             policy, value, obs_stats, reward_stats = (start[k] for k in PARAM_KEYS)
         bc_metrics = {}
-        if c.bc_init or c.algo == "bc":
-            policy, obs_stats, bc_metrics = self.behaviour_cloning(k_bc, policy, hp)
-        if c.algo == "trpo":
-            opt_state = _adam(hp.max_grad_norm, hp.learning_rate).init(value)
-        else:
-            opt_state = _adam(hp.max_grad_norm, hp.learning_rate).init((policy, value))
+        if self.clones:
+            policy, obs_stats, bc_metrics = bc.behaviour_cloning(self, k_bc, policy, hp)
+        opt_state = self.algorithm.init_opt_state(policy, value, hp)
         env_state = jax.vmap(self.env.reset)(jax.random.split(k_env, c.num_envs))
         nan = jnp.full((), jnp.nan)
         state = TrainState(policy, value, opt_state, obs_stats, reward_stats, jnp.zeros(c.num_envs),
@@ -186,108 +125,13 @@ class Program:
         """The :data:`PARAM_KEYS` entries of a train state."""
         return {k: getattr(ts, k) for k in PARAM_KEYS}
 
-    # --- behaviour cloning -----------------------------------------------------------------------
-    def collect_expert(self, key, num_steps: int):
-        """(obs, expert_action) pairs from the FSM expert driving auto-reset envs.
-
-        Envs run whole episodes (as many envs as ``num_steps`` fills, at most ``num_envs``), so the
-        data covers the steady gait and not only the first moments after reset."""
-        c = self.config
-        n_envs = max(1, min(c.num_envs, num_steps // self.env.episode_length))
-        length = -(-num_steps // n_envs)
-        k_reset, _ = jax.random.split(key)
-        state = jax.vmap(self.env.reset)(jax.random.split(k_reset, n_envs))
-        expert = jax.vmap(self.env.unwrapped.expert_action)
-
-        def body(s, _):
-            a = expert(s)
-            return jax.vmap(self.env.step)(s, a), (s.obs, a)
-
-        _, (obs, act) = jax.lax.scan(body, state, None, length=length)
-        obs = obs.reshape(-1, obs.shape[-1])[:num_steps]
-        act = act.reshape(-1, act.shape[-1])[:num_steps]
-        return obs, act
-
-    def behaviour_cloning(self, key, policy_params, hp: HParams):
-        """Fits the policy's deterministic action to FSM labels; returns (params, obs_stats, metrics)."""
-        c = self.config
-        k_data, k_perm, k_train = jax.random.split(key, 3)
-        obs, act = self.collect_expert(k_data, c.bc_steps)
-        perm = jax.random.permutation(k_perm, obs.shape[0])
-        obs, act = obs[perm], act[perm]
-        n_test = max(1, int(round(c.bc_holdout * obs.shape[0])))
-        n_train = obs.shape[0] - n_test
-        batch = min(c.bc_batch_size, n_train)
-        n_batches = n_train // batch
-        stats = normalization.update(normalization.init(obs.shape[-1]), obs[n_test:]) \
-            if c.normalize_obs else normalization.init(obs.shape[-1])
-        x_test, y_test = normalization.normalize(stats, obs[:n_test]), act[:n_test]
-        x_train, y_train = normalization.normalize(stats, obs[n_test:]), act[n_test:]
-        tx = optax.adam(hp.bc_learning_rate)
-
-        def predict(params, x):
-            return jax.vmap(self.policy(params))(x)
-
-        def loss_fn(params, xy, _key):
-            loss = bc_lib.bc_loss(predict(params, xy[0]), xy[1], c.bc_loss)
-            return loss, loss
-
-        def epoch(carry, k):
-            params, opt_state, losses, _ = sgd_epoch(*carry, tx, loss_fn, (x_train, y_train), k,
-                                                     n_batches)
-            return (params, opt_state), (jnp.mean(losses), loss_fn(params, (x_test, y_test), k)[0])
-
-        (params, _), (train_loss, test_loss) = jax.lax.scan(
-            epoch, (policy_params, tx.init(policy_params)), jax.random.split(k_train, c.bc_epochs))
-        metrics = {"bc_train_loss": train_loss, "bc_test_loss": test_loss,
-                   "bc_test_r2": bc_lib.r2_per_dim(predict(params, x_test), y_test)}
-        return params, stats, metrics
-
     # --- one training iteration --------------------------------------------------------------------
-    def _rollout(self, ts: TrainState):
-        c = self.config
-        policy, value = self.policy(ts.policy), self.value(ts.value)
-        expert = jax.vmap(self.env.unwrapped.expert_action) if self.has_expert else None
-
-        def norm(o):
-            return normalization.normalize(ts.obs_stats, o) if c.normalize_obs else o
-
-        def body(carry, key):
-            env_state = carry
-            obs = norm(env_state.obs)
-            dist = jax.vmap(policy.dist)(obs)
-            raw = jax.vmap(lambda d, k: d.sample(k))(dist, jax.random.split(key, c.num_envs))
-            logp = jax.vmap(lambda d, r: d.log_prob(r))(dist, raw)
-            action = jax.vmap(lambda d, r: d.postprocess(r))(dist, raw)
-            expert_action = expert(env_state) if expert is not None else jnp.zeros_like(action)
-            nxt = jax.vmap(self.env.step)(env_state, action)
-            trunc = nxt.info["truncation"]
-            tr = Transition(
-                obs=obs, raw_obs=env_state.obs, raw_action=raw, log_prob=logp,
-                value=jax.vmap(value)(obs),
-                next_value=jax.vmap(value)(norm(nxt.info["terminal_obs"])),
-                reward=nxt.reward, termination=nxt.done * (1.0 - trunc), done=nxt.done,
-                expert_action=expert_action, completed=nxt.info["completed"],
-                nonfinite=nxt.info["nonfinite"])
-            return nxt, tr
-
-        key, k_roll = jax.random.split(ts.key)
-        env_state, traj = jax.lax.scan(body, ts.env_state, jax.random.split(k_roll, c.rollout_length))
-        return ts._replace(env_state=env_state, key=key), traj
-
-    def _episode_stats(self, ts: TrainState, traj: Transition) -> dict:
-        ended = traj.done * (1.0 - traj.nonfinite)      # a diverged episode has no statistics
-        n = jnp.sum(ended)
-        out = {}
-        for k, prev in ts.episode.items():
-            mean = jnp.sum(traj.completed[k] * ended) / jnp.maximum(n, 1.0)
-            out[k] = jnp.where(n > 0, mean, prev)
-        return out
-
     def iteration(self, ts: TrainState, hp: HParams):
+        """One training iteration: rollout, (normalised) rewards, GAE, the algorithm's update, then
+        the observation statistics and episode metrics of the rollout."""
         c = self.config
         progress = ts.iteration.astype(jnp.float32) / self.total_iterations
-        ts, traj = self._rollout(ts)
+        ts, traj = rollout.rollout(self, ts)
         reward = traj.reward
         if c.normalize_reward:      # the training gamma, as RL-Zoo sets VecNormalize's
             reward_stats, returns, reward = normalization.normalize_rewards(
@@ -301,12 +145,9 @@ class Program:
                          flat(target), flat(traj.expert_action), flat(valid))
         key, k_upd = jax.random.split(ts.key)
         lr = schedule(c.lr_schedule, hp.learning_rate, 0.0, progress)
-        if c.algo == "trpo":
-            ts, upd_metrics = self._trpo_update(ts, batch, hp, lr, k_upd)
-        else:
-            ts, upd_metrics = self._ppo_update(ts, batch, hp, lr, progress, k_upd)
+        ts, upd_metrics = self.algorithm.update(self, ts, batch, hp, lr, progress, k_upd)
         obs_stats = normalization.update(ts.obs_stats, traj.raw_obs) if c.normalize_obs else ts.obs_stats
-        episode = self._episode_stats(ts, traj)
+        episode = rollout.episode_stats(ts.episode, traj)
         ts = ts._replace(key=key, obs_stats=obs_stats, iteration=ts.iteration + 1, episode=episode)
         metrics = dict(upd_metrics,
                        iteration=ts.iteration,      # -> env_steps on the host (with_env_steps)
@@ -326,59 +167,6 @@ class Program:
         return {("env_steps" if k == "iteration" else k):
                 (np.asarray(v, np.int64) * self.config.batch_size if k == "iteration" else v)
                 for k, v in metrics.items()}
-
-    def _ppo_update(self, ts, batch: PPOBatch, hp, lr, progress, key):
-        c = self.config
-        ent = schedule(c.ent_schedule, hp.ent_coef, hp.ent_coef_final, progress)
-        clip = schedule(c.clip_schedule, hp.clip_eps, hp.clip_eps_final, progress)
-        beta = imitation_weight(c.beta_schedule, hp.beta0, hp.beta_decay, progress)
-        tx = _adam(hp.max_grad_norm, lr)
-
-        def loss_fn(params, mb, k):
-            pol, val = params
-            return ppo_loss(self.policy(pol), self.value(val), mb, k, clip_eps=clip,
-                            vf_coef=hp.vf_coef, ent_coef=ent, imitation_coef=beta,
-                            normalize_advantage=c.normalize_advantage)
-
-        def epoch(carry, k):
-            params, opt_state, m, skipped = sgd_epoch(*carry, tx, loss_fn, batch, k, c.minibatches)
-            return (params, opt_state), (m, skipped)
-
-        (params, opt_state), (m, skipped) = jax.lax.scan(
-            epoch, ((ts.policy, ts.value), ts.opt_state), jax.random.split(key, c.epochs))
-        metrics = jax.tree.map(jnp.mean, m)
-        metrics.update(imitation_weight=beta, ent_coef=ent, clip_eps=clip,
-                       skipped_updates=jnp.sum(skipped))
-        return ts._replace(policy=params[0], value=params[1], opt_state=opt_state), metrics
-
-    def _trpo_update(self, ts, batch: PPOBatch, hp, lr, key):
-        c = self.config
-        adv = batch.advantage
-        if c.normalize_advantage:
-            adv = standardize(adv, batch.weight)
-        adv = adv * batch.weight            # a diverged step pushes the policy nowhere
-        new_policy, tm = trpo_step(self.policy(ts.policy), batch.obs, batch.raw_action,
-                                   batch.log_prob, adv, max_kl=hp.max_kl, damping=hp.cg_damping,
-                                   cg_iters=c.cg_iters, backtrack_coef=hp.backtrack_coef,
-                                   max_backtracks=c.max_backtracks)
-        tx = _adam(hp.max_grad_norm, lr)
-
-        def value_loss(params, mb, _key):
-            obs, target, weight = mb
-            loss = 0.5 * weighted_mean((jax.vmap(self.value(params))(obs) - target) ** 2, weight)
-            return loss, loss
-
-        def epoch(carry, k):
-            params, opt_state, losses, skipped = sgd_epoch(
-                *carry, tx, value_loss, (batch.obs, batch.target, batch.weight), k, c.minibatches)
-            return (params, opt_state), (losses, skipped)
-
-        (value, opt_state), (losses, skipped) = jax.lax.scan(
-            epoch, (ts.value, ts.opt_state), jax.random.split(key, c.epochs))
-        metrics = {k: tm[k] for k in ("kl", "accepted", "backtracks", "improvement", "cg_residual")}
-        metrics.update(value_loss=jnp.mean(losses), skipped_updates=jnp.sum(skipped))
-        return ts._replace(policy=eqx.filter(new_policy, eqx.is_array), value=value,
-                           opt_state=opt_state), metrics
 
     # --- a segment ---------------------------------------------------------------------------------
     def run_segment(self, ts: TrainState, hp: HParams):

@@ -1,10 +1,14 @@
-"""Behaviour-cloning regression losses and fit diagnostics."""
+"""Behaviour cloning: fitting the policy to FSM expert actions (:func:`behaviour_cloning`), its
+regression losses and fit diagnostics."""
 
 from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
 import optax
+
+from walkerjax import normalization, rollout
+from walkerjax.algos.base import sgd_epoch
 
 BC_LOSSES = ("mse", "huber", "l1", "combined")
 
@@ -37,3 +41,44 @@ def r2_per_dim(pred: jax.Array, target: jax.Array) -> jax.Array:
     ss_res = jnp.sum((target - pred) ** 2, axis=0)
     ss_tot = jnp.sum((target - jnp.mean(target, axis=0)) ** 2, axis=0)
     return 1.0 - ss_res / ss_tot
+
+
+def behaviour_cloning(program, key, policy_params, hp):
+    """Fits the policy's deterministic action to FSM labels; returns (params, obs_stats, metrics).
+
+    ``bc_steps`` expert transitions (:func:`walkerjax.rollout.collect_expert`), ``bc_holdout`` of
+    them held out; ``bc_epochs`` of Adam minibatch steps on :func:`bc_loss`. ``obs_stats`` are
+    those of the training part (fresh ones without ``normalize_obs``); the metrics are the loss
+    per epoch on both parts and the held-out :func:`r2_per_dim`."""
+    c = program.config
+    k_data, k_perm, k_train = jax.random.split(key, 3)
+    obs, act = rollout.collect_expert(program, k_data, c.bc_steps)
+    perm = jax.random.permutation(k_perm, obs.shape[0])
+    obs, act = obs[perm], act[perm]
+    n_test = max(1, int(round(c.bc_holdout * obs.shape[0])))
+    n_train = obs.shape[0] - n_test
+    batch = min(c.bc_batch_size, n_train)
+    n_batches = n_train // batch
+    stats = normalization.update(normalization.init(obs.shape[-1]), obs[n_test:]) \
+        if c.normalize_obs else normalization.init(obs.shape[-1])
+    x_test, y_test = normalization.normalize(stats, obs[:n_test]), act[:n_test]
+    x_train, y_train = normalization.normalize(stats, obs[n_test:]), act[n_test:]
+    tx = optax.adam(hp.bc_learning_rate)
+
+    def predict(params, x):
+        return jax.vmap(program.policy(params))(x)
+
+    def loss_fn(params, xy, _key):
+        loss = bc_loss(predict(params, xy[0]), xy[1], c.bc_loss)
+        return loss, loss
+
+    def epoch(carry, k):
+        params, opt_state, losses, _ = sgd_epoch(*carry, tx, loss_fn, (x_train, y_train), k,
+                                                 n_batches)
+        return (params, opt_state), (jnp.mean(losses), loss_fn(params, (x_test, y_test), k)[0])
+
+    (params, _), (train_loss, test_loss) = jax.lax.scan(
+        epoch, (policy_params, tx.init(policy_params)), jax.random.split(k_train, c.bc_epochs))
+    metrics = {"bc_train_loss": train_loss, "bc_test_loss": test_loss,
+               "bc_test_r2": r2_per_dim(predict(params, x_test), y_test)}
+    return params, stats, metrics

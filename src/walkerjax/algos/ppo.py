@@ -1,4 +1,6 @@
-"""PPO clipped-surrogate loss (Schulman et al., 2017) with optional imitation term."""
+"""PPO (Schulman et al., 2017): the clipped-surrogate loss with an optional imitation term, and
+the update the learner runs (:data:`PPO`: Adam over policy and value, ``epochs`` x
+``minibatches`` steps, scheduled entropy and clip coefficients and imitation weight)."""
 
 from __future__ import annotations
 
@@ -7,6 +9,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from walkerjax.algos.base import Algorithm, adam, schedule, sgd_epochs
 from walkerjax.networks import Distribution, GaussianPolicy, ValueNet
 
 _ADV_EPS = 1e-8
@@ -112,3 +115,40 @@ def ppo_loss(
         "clip_fraction": weighted_mean(jnp.abs(ratio - 1.0) > clip_eps, w),
     }
     return total, metrics
+
+
+def imitation_weight(kind: str, beta0, decay, progress):
+    """beta(t): linear reaches 0 at ``progress = decay``; exponential is beta0 * exp(-progress / decay)."""
+    if kind == "linear":
+        return beta0 * jnp.maximum(0.0, 1.0 - progress / decay)
+    return beta0 * jnp.exp(-progress / decay)
+
+
+def init_opt_state(policy, value, hp):
+    """Adam over ``(policy, value)``: the PPO loss trains both networks."""
+    return adam(hp.max_grad_norm, hp.learning_rate).init((policy, value))
+
+
+def update(program, ts, batch: PPOBatch, hp, lr, progress, key):
+    """``epochs`` x ``minibatches`` Adam steps on :func:`ppo_loss`, its coefficients scheduled by
+    ``progress`` (see :class:`walkerjax.algos.base.Algorithm`)."""
+    c = program.config
+    ent = schedule(c.ent_schedule, hp.ent_coef, hp.ent_coef_final, progress)
+    clip = schedule(c.clip_schedule, hp.clip_eps, hp.clip_eps_final, progress)
+    beta = imitation_weight(c.beta_schedule, hp.beta0, hp.beta_decay, progress)
+    tx = adam(hp.max_grad_norm, lr)
+
+    def loss_fn(params, mb, k):
+        pol, val = params
+        return ppo_loss(program.policy(pol), program.value(val), mb, k, clip_eps=clip,
+                        vf_coef=hp.vf_coef, ent_coef=ent, imitation_coef=beta,
+                        normalize_advantage=c.normalize_advantage)
+
+    (policy, value), opt_state, m, skipped = sgd_epochs(
+        (ts.policy, ts.value), ts.opt_state, tx, loss_fn, batch, key, c.epochs, c.minibatches)
+    metrics = jax.tree.map(jnp.mean, m)
+    metrics.update(imitation_weight=beta, ent_coef=ent, clip_eps=clip, skipped_updates=skipped)
+    return ts._replace(policy=policy, value=value, opt_state=opt_state), metrics
+
+
+PPO = Algorithm(init_opt_state, update)

@@ -1,4 +1,5 @@
-"""TRPO natural-gradient policy step (Schulman et al., 2015) in pure JAX.
+"""TRPO (Schulman et al., 2015) in pure JAX: the natural-gradient policy step, and the update the
+learner runs (:data:`TRPO`: that step, then Adam regression of the value net on the targets).
 
 Everything here is jit-able and vmappable over the numeric hyperparameters
 (``max_kl``, ``damping``, ``backtrack_coef``, ``accept_ratio`` may be traced
@@ -17,6 +18,9 @@ import jax.numpy as jnp
 from jax import lax
 from jax.flatten_util import ravel_pytree
 
+from walkerjax.algos.base import Algorithm, adam, sgd_epochs
+from walkerjax.algos.ppo import PPOBatch, standardize, weighted_mean
+
 Array = jax.Array
 
 __all__ = [
@@ -27,6 +31,7 @@ __all__ = [
     "mean_kl_fn",
     "surrogate_fn",
     "trpo_step",
+    "TRPO",
 ]
 
 
@@ -221,3 +226,40 @@ def trpo_step(
         "step_frac": jnp.where(accepted, frac, zero),
     }
     return new_policy, metrics
+
+
+def init_opt_state(policy, value, hp):
+    """Adam over the value net only: the policy moves by :func:`trpo_step`."""
+    return adam(hp.max_grad_norm, hp.learning_rate).init(value)
+
+
+def update(program, ts, batch: PPOBatch, hp, lr, progress, key):
+    """:func:`trpo_step` on the (standardised, when ``normalize_advantage``) advantages, then
+    ``epochs`` x ``minibatches`` Adam steps of value regression (see
+    :class:`walkerjax.algos.base.Algorithm`; ``progress`` is unused)."""
+    c = program.config
+    adv = batch.advantage
+    if c.normalize_advantage:
+        adv = standardize(adv, batch.weight)
+    adv = adv * batch.weight            # a diverged step pushes the policy nowhere
+    new_policy, tm = trpo_step(program.policy(ts.policy), batch.obs, batch.raw_action,
+                               batch.log_prob, adv, max_kl=hp.max_kl, damping=hp.cg_damping,
+                               cg_iters=c.cg_iters, backtrack_coef=hp.backtrack_coef,
+                               max_backtracks=c.max_backtracks)
+    tx = adam(hp.max_grad_norm, lr)
+
+    def value_loss(params, mb, _key):
+        obs, target, weight = mb
+        loss = 0.5 * weighted_mean((jax.vmap(program.value(params))(obs) - target) ** 2, weight)
+        return loss, loss
+
+    value, opt_state, losses, skipped = sgd_epochs(
+        ts.value, ts.opt_state, tx, value_loss, (batch.obs, batch.target, batch.weight), key,
+        c.epochs, c.minibatches)
+    metrics = {k: tm[k] for k in ("kl", "accepted", "backtracks", "improvement", "cg_residual")}
+    metrics.update(value_loss=jnp.mean(losses), skipped_updates=skipped)
+    return ts._replace(policy=eqx.filter(new_policy, eqx.is_array), value=value,
+                       opt_state=opt_state), metrics
+
+
+TRPO = Algorithm(init_opt_state, update)
