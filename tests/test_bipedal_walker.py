@@ -288,7 +288,8 @@ def test_bad_input_is_refused_clearly(env):
     with pytest.raises(ValueError, match="NaN or inf"):
         env.step(state, nan_action)
     # compiled: the non-finite entry acts as 0 (a free joint), documented in BipedalWalker.step
-    jitted, zeroed = jax.jit(env.step)(state, nan_action), env.step(state, jnp.zeros(4))
+    step = jax.jit(env.step)
+    jitted, zeroed = step(state, nan_action), step(state, jnp.zeros(4))
     np.testing.assert_allclose(jitted.obs, zeroed.obs, atol=1e-6)
     with pytest.raises(ValueError, match="unknown option"):
         wj.make_env("bipedal_walker", hardcor=True)

@@ -220,6 +220,13 @@ def test_key_value_pairs_parse_as_literals_or_strings():
         assert repr(bad) in str(err.value)
 
 
+def test_every_algorithm_name_has_a_learner_and_fields_of_known_algorithms():
+    from walkerjax.config import ALGOS
+    from walkerjax.training import ALGORITHMS
+    assert set(ALGOS) == set(ALGORITHMS)
+    assert set(ALGO_FIELDS) <= set(ALGOS)
+
+
 def test_declared_rules_judge_every_field_and_roles_split_them():
     """Each field declares one role; the traced ones are HParams, the static ones the key. A
     wrong type in any field is refused by its declared rule, before cross-field rules run."""

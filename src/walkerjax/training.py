@@ -67,7 +67,7 @@ class Program:
         if c.backend == "warp":
             overrides.setdefault("warp_worlds", c.num_envs)
         self.env = make_env(c.env, backend=c.backend, episode_seconds=c.episode_seconds, **overrides)
-        self.has_expert = hasattr(self.env.unwrapped, "expert_action")
+        self.has_expert = self.env.unwrapped.expert_action is not None
         self.clones = c.bc_init or c.algo == "bc"       # behaviour cloning in init
         if self.clones and not self.has_expert:
             raise ValueError(f"TrainConfig.bc_init/algo='bc' needs an env with an expert; "
