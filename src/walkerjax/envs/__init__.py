@@ -51,6 +51,19 @@ def make_env(name: str, *, episode_seconds: float | None = None, auto_reset: boo
     return AutoResetWrapper(env) if auto_reset else env
 
 
+def brax_env(name: str, **overrides) -> Env:
+    """The raw env ``name`` (no episode limit, no auto-reset), for Brax's trainers, which add
+    their own: ``brax.training.agents.ppo.train.train(environment=brax_env(name),
+    episode_length=...)``.
+
+    Same ``overrides`` as :func:`make_env`; it is ``make_env(name, **overrides).unwrapped``.
+    ``episode_length`` counts control steps (``env.dt`` apart); the env's default episode is
+    ``make_env(name).episode_length`` steps. ``env.sys`` is the MJX model that Brax's
+    ``randomization_fn`` randomises.
+    """
+    return make_env(name, auto_reset=False, **overrides).unwrapped
+
+
 def _register_builtin() -> None:
     from walkerjax.envs.passive_walker import PassiveWalker
     register("passive_walker", PassiveWalker, 10.0)
@@ -65,4 +78,4 @@ def _register_builtin() -> None:
 _register_builtin()
 
 __all__ = ["BACKENDS", "Env", "MjxEnv", "State", "Wrapper", "EpisodeWrapper", "AutoResetWrapper",
-           "VmapWrapper", "make_env", "register", "available", "has_expert"]
+           "VmapWrapper", "make_env", "brax_env", "register", "available", "has_expert"]

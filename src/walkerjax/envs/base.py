@@ -53,7 +53,9 @@ class Env:
 
     Required: :meth:`reset`, :meth:`step`, :attr:`observation_size`, :attr:`action_size`,
     :attr:`dt`, :attr:`unwrapped`, and :attr:`metric_names`, the ``State.metrics`` keys that
-    reset and step report (``x_position`` at least: distances). The capabilities named in
+    reset and step report (``x_position`` at least: distances). ``step`` returns every key of
+    ``state.metrics`` and ``state.info`` it was given (it updates them, as Brax's envs do), so
+    wrappers, walkerjax's or Brax's, may add their own. The capabilities named in
     :data:`CAPABILITIES` are optional: each is ``None`` (absent) here, for an env to define;
     wrappers read them from the raw env. :func:`check_protocol` checks an env against all of it
     before anything compiles.
@@ -229,6 +231,22 @@ class MjxEnv(Env):
     @property
     def dt(self) -> float:
         return float(self.mj_model.opt.timestep) * self.n_substeps
+
+    @property
+    def sys(self) -> Any:
+        """The MJX model under Brax's name (``mjx_model``). Brax's domain randomisation
+        (``ppo.train(randomization_fn=...)``) reads ``env.sys`` and swaps in a batched model
+        while it traces ``reset`` and ``step``; setting ``sys`` sets ``mjx_model``, which the
+        physics reads (MJX backends only: native MuJoCo steps ``mj_model``)."""
+        return self.mjx_model
+
+    @sys.setter
+    def sys(self, model: Any) -> None:
+        if self.native is not None:
+            raise NotImplementedError("backend='mujoco' steps the native MuJoCo model, so a "
+                                      "replaced env.sys (Brax's randomization_fn) would not "
+                                      "reach the physics; use backend='jax'")
+        self.mjx_model = model
 
     # Defined here, not on Env, so that Wrapper.__getattr__ forwards them to the raw env.
     @property

@@ -305,7 +305,10 @@ class BipedalWalker(MjxEnv):
         shaping = self._shaping(data.qpos)
         x = data.qpos[0]
         a = jnp.clip(jnp.abs(action), 0.0, 1.0)
-        reward = shaping - state.info["shaping"] - 0.00035 * MOTORS_TORQUE * jnp.sum(a)
+        # The previous shaping from the step's own start state (info["shaping"] holds the same
+        # value), so the reward stays right when a wrapper resets pipeline_state and obs but not
+        # info, as Brax's AutoResetWrapper does.
+        reward = shaping - self._shaping(data0.qpos) - 0.00035 * MOTORS_TORQUE * jnp.sum(a)
         fell = hull_touch | (x < 0) | unstable
         reward = jnp.where(fell, -100.0, reward)
         finished = x > FINISH_X
@@ -313,9 +316,9 @@ class BipedalWalker(MjxEnv):
         _, hstate = heur.heuristic(state.info["heuristic"], state.obs)
         info = dict(state.info, shaping=shaping, heuristic=hstate, foot_near=near,
                     foot_touching=touching)
-        metrics = {"x_position": x, "forward_velocity": (x - data0.qpos[0]) * FPS,
-                   "fell": fell.astype(jnp.float32), "finished": finished.astype(jnp.float32),
-                   "unstable": unstable.astype(jnp.float32)}
+        metrics = dict(state.metrics, x_position=x, forward_velocity=(x - data0.qpos[0]) * FPS,
+                       fell=fell.astype(jnp.float32), finished=finished.astype(jnp.float32),
+                       unstable=unstable.astype(jnp.float32))
         return state.replace(pipeline_state=data, obs=obs, reward=reward, done=done,
                              metrics=metrics, info=info)
 

@@ -144,7 +144,8 @@ class Go1(MjxEnv):
         reward = (TRACKING_WEIGHT * jnp.exp(-jnp.square(vx - self.target_speed) / TRACKING_SIGMA ** 2)
                   + ALIVE_BONUS)
         done = (data.qpos[2] < self.min_base_height).astype(jnp.float32)
-        metrics = {"x_position": data.qpos[0], "forward_velocity": vx, "base_height": data.qpos[2]}
+        metrics = dict(state.metrics, x_position=data.qpos[0], forward_velocity=vx,
+                       base_height=data.qpos[2])
         k = k + 1
         info = dict(state.info, ctrl_step=k, time=self.time_of(k))
         return state.replace(pipeline_state=data, obs=self._obs(data, k), reward=reward, done=done,

@@ -118,7 +118,7 @@ class PassiveWalker(MjxEnv):
         reward = self.reward_scale * dx + self.alive_bonus
         z, pitch = TORSO_HEIGHT0 + data.qpos[1], data.qpos[2]
         done = ((z < self.min_torso_height) | (jnp.abs(pitch) > self.max_pitch)).astype(jnp.float32)
-        metrics = {"x_position": data.qpos[0], "forward_velocity": dx / self.dt}
+        metrics = dict(state.metrics, x_position=data.qpos[0], forward_velocity=dx / self.dt)
         return state.replace(pipeline_state=data, obs=self._obs(data), reward=reward, done=done,
                              metrics=metrics, info=dict(state.info, fsm=modes))
 
