@@ -26,16 +26,27 @@ def env():
     return wj.make_env("bipedal_walker", auto_reset=False)
 
 
+ROLLOUT_STEPS = 150      # every rollout below runs this many steps: one compiled program for all
+
+
 @pytest.fixture(scope="module")
 def rollout(env):
-    """A jitted ``(state, actions (T, 4)) -> (final state, per-step (qpos, qvel, obs, reward, done))``."""
+    """``(state, actions (T, 4)) -> (None, per-step (qpos, qvel, obs, reward, done) of the T
+    steps)``; the actions are padded with zeros to ``ROLLOUT_STEPS`` (later steps do not change
+    earlier ones), so every T shares one compiled scan."""
     @jax.jit
     def run(state, actions):
         def body(s, a):
             s2 = env.step(s, a)
             return s2, (s2.pipeline_state.qpos, s2.pipeline_state.qvel, s2.obs, s2.reward, s2.done)
-        return jax.lax.scan(body, state, actions)
-    return run
+        return jax.lax.scan(body, state, actions)[1]
+
+    def padded(state, actions):
+        n = actions.shape[0]
+        assert n <= ROLLOUT_STEPS, n
+        out = run(state, jnp.zeros((ROLLOUT_STEPS, 4), actions.dtype).at[:n].set(actions))
+        return None, jax.tree.map(lambda x: x[:n], out)
+    return padded
 
 
 def _box2d_world_like_gymnasium():

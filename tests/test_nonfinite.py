@@ -61,7 +61,7 @@ def faulty_walker(monkeypatch):
 
 def test_a_diverged_env_is_reset_in_the_same_step_and_the_others_are_untouched():
     env = VmapWrapper(wj.make_env("passive_walker"))
-    state = env.reset(jax.random.split(jax.random.PRNGKey(0), 4))
+    state = jax.jit(env.reset)(jax.random.split(jax.random.PRNGKey(0), 4))   # jitted: eager MJX is slow
     step = jax.jit(env.step)
     state = step(state, jnp.zeros((4, env.action_size)))
     action = jnp.zeros((4, env.action_size)).at[1].set(jnp.nan)
@@ -78,7 +78,7 @@ def test_a_diverged_env_is_reset_in_the_same_step_and_the_others_are_untouched()
         np.testing.assert_array_equal(faulty.info["completed"][k][1:3], [0, 0])
     # The reset: the state a fresh episode from the env's own key starts in (rng split as the
     # wrapper splits it), finite everywhere, terminal_obs too.
-    fresh = jax.vmap(env.env.env.reset)(jax.vmap(lambda k: jax.random.split(k)[1])(state.info["rng"]))
+    fresh = jax.jit(jax.vmap(env.env.env.reset))(jax.vmap(lambda k: jax.random.split(k)[1])(state.info["rng"]))
     for i in (1, 2):
         np.testing.assert_array_equal(faulty.obs[i], fresh.obs[i])
         np.testing.assert_array_equal(faulty.info["terminal_obs"][i], fresh.obs[i])
