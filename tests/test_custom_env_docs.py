@@ -1,9 +1,11 @@
-"""docs/custom_envs.md's example env registers, passes the protocol check, trains with PPO to push
-the sled forward, and evaluates; an env missing part of the protocol is refused by make_env."""
+"""docs/custom_envs.md's example env (examples/custom_env.py, shown whole on the page) registers,
+passes the protocol check, trains with PPO to push the sled forward, and evaluates; an env missing
+part of the protocol is refused by make_env."""
 
 from __future__ import annotations
 
 import re
+import runpy
 from pathlib import Path
 
 import jax.numpy as jnp
@@ -11,17 +13,21 @@ import pytest
 
 from walkerjax import envs, evaluation
 
-DOC = (Path(__file__).resolve().parents[1] / "docs" / "custom_envs.md").read_text()
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / "examples" / "custom_env.py"
 
 
 @pytest.fixture(scope="module")
 def doc_run():
     saved = dict(envs._REGISTRY)                  # "sled" is registered for this file only
-    scope: dict = {}
-    exec(re.findall(r"```python\n(.*?)```", DOC, re.S)[0], scope)
-    yield scope
+    yield runpy.run_path(str(EXAMPLE), run_name="__main__")
     envs._REGISTRY.clear()
     envs._REGISTRY.update(saved)
+
+
+def test_the_page_shows_the_example_file_as_it_is():
+    doc = (ROOT / "docs" / "custom_envs.md").read_text()
+    assert re.findall(r"```python\n(.*?)```", doc, re.S) == [EXAMPLE.read_text()]
 
 
 def test_the_documented_env_trains_and_evaluates(doc_run):

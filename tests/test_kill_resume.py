@@ -4,7 +4,10 @@ without interruptions ends: the same per-iteration metrics and the same final pa
 
 The run is tiny (128 segments of one 16-step iteration, a checkpoint after each) so that it spends
 most of its time saving; each resume starts a fresh ``walkerjax train --resume`` process, whose
-start-up (imports, compiled programs from the persistent cache) is most of this test's minutes.
+start-up (imports, tracing, compiled programs from the persistent cache) is most of this test's
+minutes. The env is the one-joint sled of ``examples/custom_env.py`` (registered in the child
+before the command line runs): it traces in a fraction of the passive walker's time, and what is
+tested, the training loop and its checkpoints, is the same for every env.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ from __future__ import annotations
 import csv
 import os
 import random
+import runpy
 import signal
 import subprocess
 import sys
@@ -28,11 +32,15 @@ from walkerjax.train import load_run
 KILLS = 20
 SETTINGS = ["num_envs=4", "rollout_length=4", "total_steps=2048", "segments=128", "epochs=1",
             "minibatches=1", "policy_hidden=[8]", "value_hidden=[8]", "episode_seconds=0.5",
-            "env.ctrl_hz=50", "keep_checkpoints=2", "seed=3"]
+            "keep_checkpoints=2", "seed=3"]
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "custom_env.py"
+# ``walkerjax <argv>`` in a process that has registered the sled first
+CLI = ("import runpy, sys; runpy.run_path(sys.argv.pop(1)); from walkerjax.cli import main; "
+       "sys.exit(main(sys.argv[1:]))")
 
 
 def _command(out: Path, *extra: str) -> list[str]:
-    return [sys.executable, "-m", "walkerjax", "train", "passive_walker", "--set", *SETTINGS,
+    return [sys.executable, "-c", CLI, str(EXAMPLE), "train", "sled", "--set", *SETTINGS,
             "--out", str(out), "--eval-episodes", "0", "--video", "none", *extra]
 
 
@@ -53,7 +61,10 @@ def _metrics(run: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
-def test_twenty_kills_and_resumes_end_as_the_uninterrupted_run(tmp_path):
+def test_twenty_kills_and_resumes_end_as_the_uninterrupted_run(tmp_path, monkeypatch):
+    from walkerjax import envs
+    monkeypatch.setattr(envs, "_REGISTRY", dict(envs._REGISTRY))
+    runpy.run_path(str(EXAMPLE))             # the sled here too, for load_run below
     ref = tmp_path / "uninterrupted"
     done = run_watched(_command(ref), env=_env())
     assert done.returncode == 0 and not done.stalled, done.report()
