@@ -25,7 +25,8 @@ from walkerjax.sweep import slice_jobs
 
 REPO = Path(__file__).resolve().parents[1]
 N_DEVICES = 4
-RTOL, ATOL = 1e-5, 1e-6
+# Float rounding of order 1e-6 (docs/multi_gpu.md): a job's place in its device batch moves it.
+RTOL, ATOL = 1e-5, 5e-6
 
 SCRIPT = textwrap.dedent(r'''
     import faulthandler, json, os, signal, sys, time
@@ -50,11 +51,13 @@ SCRIPT = textwrap.dedent(r'''
     cfg = TrainConfig(env="passive_walker", total_steps=256, num_envs=8, rollout_length=8,
                       segments=2, policy_hidden=(16, 16), value_hidden=(16, 16),
                       episode_seconds=0.05, epochs=2, minibatches=2)
-    grid = {"seed": [0, 1, 2], "learning_rate": [1e-3, 3e-4]}      # 6 jobs: not a multiple of 4
+    # 8 jobs, two per device unchunked; chunks of 5 and 3 are each padded to 8 jobs, so both
+    # sharded runs share one compiled program (8 jobs on 4 devices), the single run has its own
+    grid = {"seed": [0, 1, 2, 3], "learning_rate": [1e-3, 3e-4]}
     out, times = {}, {}
     for name, kw in (("single", dict(devices=jax.devices()[:1])),
                      ("sharded", dict()),                          # devices=None: all 4
-                     ("sharded_chunked", dict(chunk_size=5))):     # chunks of 5 -> 8 and 1 -> 4
+                     ("sharded_chunked", dict(chunk_size=5))):     # chunks of 5 -> 8 and 3 -> 8
         t = time.perf_counter()
         print(f"sweep {name}", flush=True)
         r = sw.sweep(cfg, grid, progress=True, **kw)
@@ -93,8 +96,8 @@ def _max_diff(a, b) -> float:
 def test_sharded_sweep_matches_single_device(sharded_runs, run):
     import numpy as np
     ref, got = sharded_runs["runs"]["single"], sharded_runs["runs"][run]
-    # one row per grid point, in grid order: the 2 padding jobs never show
-    assert len(got["rows"]) == len(ref["rows"]) == len(got["metrics"]) == 6
+    # one row per grid point, in grid order: the padding jobs never show
+    assert len(got["rows"]) == len(ref["rows"]) == len(got["metrics"]) == 8
     worst = 0.0
     for r_ref, r_got in zip(ref["rows"], got["rows"]):
         assert list(r_got) == list(r_ref)
