@@ -99,8 +99,6 @@ _SCHEDULE = _choice(SCHEDULES)
 _WIDTHS = _rule("widths", lambda v: v is None or (isinstance(v, (tuple, list)) and bool(v) and all(
     _is_int(h) and h >= 1 for h in v)),
     "must be a non-empty tuple of positive layer widths, e.g. (64, 64), or None")
-_PATH = lambda what: _rule("other", lambda v: v is None or (isinstance(v, (str, os.PathLike))   # noqa: E731
-                                                             and bool(str(v))), what)
 
 
 def _available_envs():
@@ -108,21 +106,21 @@ def _available_envs():
     return available()
 
 
-def _field(role: str, default=dataclasses.MISSING, rule: Rule | None = None, *,
-           algo: str | None = None, factory=dataclasses.MISSING):
-    return dataclasses.field(default=default, default_factory=factory,
-                             metadata={"role": role, "rule": rule, "algo": algo})
+def _field(role: str, default, rule: Rule, algo: str | None = None):
+    """A TrainConfig field of ``role`` (see the module docstring); a dict default is a fresh dict
+    per config."""
+    kw = dict(default_factory=dict) if isinstance(default, dict) else dict(default=default)
+    return dataclasses.field(**kw, metadata={"role": role, "rule": rule, "algo": algo})
 
 
 def traced(default: float, rule: Rule, algo: str | None = None):
     """A numeric hyperparameter: a leaf of :class:`HParams`, traced in the compiled program."""
-    return _field("traced", default, rule, algo=algo)
+    return _field("traced", default, rule, algo)
 
 
-def static(default=dataclasses.MISSING, rule: Rule | None = None, algo: str | None = None,
-           factory=dataclasses.MISSING):
+def static(default, rule: Rule, algo: str | None = None):
     """A setting of the compiled program: part of :meth:`TrainConfig.static_key`."""
-    return _field("static", default, rule, algo=algo, factory=factory)
+    return _field("static", default, rule, algo)
 
 
 def run(default, rule: Rule):
@@ -136,7 +134,7 @@ class TrainConfig:
 
     # --- what to train ---------------------------------------------------------------------------
     env: str = static("passive_walker", _choice(_available_envs))
-    env_overrides: Mapping[str, Any] = static(factory=dict, rule=_rule(
+    env_overrides: Mapping[str, Any] = static({}, _rule(
         "other", lambda v: isinstance(v, Mapping) and all(isinstance(k, str) for k in v),
         "must be a mapping of env constructor options (env.NAME=...)"))
     episode_seconds: float | None = static(None, _rule(   # None: the env's default episode length
@@ -201,7 +199,9 @@ class TrainConfig:
     backtrack_coef: float = traced(0.8, _number(0, 1, open_low=True, open_high=True), "trpo")
     bc_learning_rate: float = traced(1e-3, _number(0, open_low=True))
     # --- output and monitoring -----------------------------------------------------------------------
-    out_dir: str | None = run(None, _PATH("must be a directory path, or None"))
+    out_dir: str | None = run(None, _rule(
+        "other", lambda v: v is None or (isinstance(v, (str, os.PathLike)) and bool(str(v))),
+        "must be a directory path, or None"))
     checkpoint: bool = run(True, _BOOL)                   # orbax checkpoint after each segment (needs out_dir)
     keep_checkpoints: int = run(1, _POSITIVE_INT)         # newest segment checkpoints kept (orbax CheckpointManager max_to_keep)
     logger: str = run("none", _choice(LOGGERS))           # experiment tracking (walkerjax.loggers): none, csv, tensorboard, wandb

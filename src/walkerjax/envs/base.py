@@ -122,8 +122,10 @@ def check_protocol(env: Env) -> Env:
         raise TypeError(f"env {name}: dt must be > 0 s, got {env.dt!r}")
     for cap, what in CAPABILITIES.items():
         v = getattr(raw, cap, None)
-        ok = v is None or (isinstance(v, (int, float)) and v > 0 if cap == "foot_contact_height"
-                           else callable(v))
+        if cap == "foot_contact_height":
+            ok = v is None or (isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0)
+        else:
+            ok = v is None or callable(v)
         if not ok:
             raise TypeError(f"env {name}: {cap}={v!r} must be None (absent) or {what}")
     names = getattr(raw, "metric_names", ())
