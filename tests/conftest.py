@@ -14,7 +14,8 @@ jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
 # to workers in collection order, so a slow file collected late would run alone at the end.
 _SLOW_FIRST = ("test_train.py", "test_kill_resume.py", "test_sweep_sharding.py",
                "test_bipedal_walker.py", "test_cli_train.py", "test_nonfinite.py",
-               "test_bipedal_transfer.py", "test_brax.py", "test_warp_backend.py")
+               "test_bipedal_transfer.py", "test_brax.py", "test_foreign_envs.py",
+               "test_warp_backend.py")
 
 
 def pytest_collection_modifyitems(session, config, items):

@@ -106,6 +106,16 @@ def _available_envs():
     return available()
 
 
+def _env_problem(v):
+    if isinstance(v, str) and v in _available_envs():
+        return None
+    return (f"choose one of {tuple(_available_envs())}, or pass an env object (a walkerjax, Brax "
+            "or MuJoCo Playground env), or register one (walkerjax.envs.register)")
+
+
+_ENV = Rule("other", _env_problem)
+
+
 def _field(role: str, default, rule: Rule, algo: str | None = None):
     """A TrainConfig field of ``role`` (see the module docstring); a dict default is a fresh dict
     per config."""
@@ -133,7 +143,7 @@ class TrainConfig:
     """One training run. See the module docstring for traced, static and run fields."""
 
     # --- what to train ---------------------------------------------------------------------------
-    env: str = static("passive_walker", _choice(_available_envs))
+    env: str = static("passive_walker", _ENV)    # a registered name; an env object is registered (__post_init__)
     env_overrides: Mapping[str, Any] = static({}, _rule(
         "other", lambda v: isinstance(v, Mapping) and all(isinstance(k, str) for k in v),
         "must be a mapping of env constructor options (env.NAME=...)"))
@@ -211,6 +221,14 @@ class TrainConfig:
     eval_episodes: int = run(8, _POSITIVE_INT)            # episodes per evaluation during training
 
     # ---------------------------------------------------------------------------------------------
+    def __post_init__(self):
+        """An env object (walkerjax, Brax or Playground) becomes its registered name
+        (:func:`walkerjax.envs.register_object`), so the config stays plain data."""
+        if not isinstance(self.env, str):
+            from walkerjax.envs import is_env_object, register_object
+            if is_env_object(self.env):
+                object.__setattr__(self, "env", register_object(self.env))
+
     def hparams(self) -> "HParams":
         return HParams(*(jnp.asarray(getattr(self, f), jnp.float32) for f in NUMERIC_FIELDS))
 

@@ -5,18 +5,54 @@ from __future__ import annotations
 import inspect
 from typing import Callable
 
+import re
+from typing import Any
+
 from walkerjax.envs.base import BACKENDS, Env, MjxEnv, State, check_protocol
+from walkerjax.envs.foreign import BRAX_EPISODE_STEPS, ForeignEnv, adapt, is_foreign
 from walkerjax.envs.wrappers import AutoResetWrapper, EpisodeWrapper, VmapWrapper, Wrapper
 
-# name -> (constructor, default episode length in seconds, default constructor options)
-_REGISTRY: dict[str, tuple[Callable[..., MjxEnv], float, dict]] = {}
+# name -> (constructor, default episode length in seconds or None, default constructor options)
+_REGISTRY: dict[str, tuple[Callable[..., Any], float | None, dict]] = {}
+_OBJECTS: dict[int, tuple[str, Any]] = {}   # id(env object) -> (its name, the object, kept alive)
 
 
-def register(name: str, ctor: Callable[..., MjxEnv], episode_seconds: float,
+def register(name: str, ctor: Callable[..., Any], episode_seconds: float | None,
              defaults: dict | None = None) -> None:
     """Registers env ``name``: ``make_env(name, **overrides)`` builds ``ctor(**defaults, **overrides)``
-    with an episode limit of ``episode_seconds`` (unless the call gives its own)."""
+    with an episode limit of ``episode_seconds`` (unless the call gives its own).
+
+    ``ctor`` may build a Brax or MuJoCo Playground env: it is adapted (:mod:`walkerjax.envs.foreign`),
+    and ``episode_seconds=None`` then takes the env's own episode length. A ``ctor`` without a
+    ``backend`` parameter builds an env with its own physics: ``backend`` must stay ``"jax"``."""
     _REGISTRY[name] = (ctor, episode_seconds, dict(defaults or {}))
+
+
+def is_env_object(env: Any) -> bool:
+    """Whether ``env`` is an env object ``TrainConfig(env=...)`` takes: a walkerjax env, or a Brax
+    or Playground env."""
+    return isinstance(env, Env) or is_foreign(env)
+
+
+def register_object(env: Any, name: str | None = None) -> str:
+    """Registers an env object (a walkerjax env, or a Brax or Playground env, adapted) and returns
+    its name: ``name``, else its class name in snake case (``Balance`` -> ``balance``), numbered
+    when another env has it. The same object always gets the same name; the registry lives in this
+    process only. ``TrainConfig(env=obj)`` calls it."""
+    if id(env) in _OBJECTS:
+        return _OBJECTS[id(env)][0]
+    if not is_env_object(env):
+        raise TypeError(f"{type(env).__name__} is not an env: it needs reset, step, "
+                        "observation_size, action_size and dt (walkerjax, Brax or Playground)")
+    adapted = adapt(env.unwrapped if isinstance(env, Env) else env)
+    if name is None:
+        base = re.sub(r"(?<!^)(?=[A-Z])", "_", type(env).__name__).lower()
+        name, k = base, 2
+        while name in _REGISTRY:
+            name, k = f"{base}_{k}", k + 1
+    register(name, lambda: adapted, None)
+    _OBJECTS[id(env)] = (name, env)
+    return name
 
 
 def available() -> list[str]:
@@ -37,13 +73,22 @@ def make_env(name: str, *, episode_seconds: float | None = None, auto_reset: boo
     :class:`~walkerjax.envs.base.Env` protocol raises ``TypeError`` naming what it lacks.
     """
     if name not in _REGISTRY:
-        raise ValueError(f"unknown env {name!r}; available envs: {', '.join(available())}")
+        raise ValueError(f"unknown env {name!r}; available envs: {', '.join(available())} "
+                         "(envs registered at run time, e.g. by TrainConfig(env=<object>), exist "
+                         "only in the process that registered them)")
     ctor, default_seconds, defaults = _REGISTRY[name]
     allowed = set(inspect.signature(ctor).parameters)
+    if "backend" in overrides and "backend" not in allowed:
+        backend = overrides.pop("backend")
+        if backend != "jax":
+            raise ValueError(f"env {name!r} has its own physics (its constructor takes no "
+                             f"backend), so backend={backend!r} does not apply; leave it 'jax'")
     unknown = sorted(set(overrides) - allowed)
     if unknown:
         raise ValueError(f"unknown option(s) {unknown} for env {name!r}; allowed: {sorted(allowed)}")
-    env = check_protocol(ctor(**{**defaults, **overrides}))
+    env = check_protocol(adapt(ctor(**{**defaults, **overrides})))
+    if default_seconds is None:   # the env's own episode length (episode_steps), else Brax's
+        default_seconds = (getattr(env, "episode_steps", None) or BRAX_EPISODE_STEPS) * env.dt
     seconds = default_seconds if episode_seconds is None else episode_seconds
     if seconds <= 0:
         raise ValueError(f"episode_seconds must be > 0, got {seconds}")
@@ -78,4 +123,5 @@ def _register_builtin() -> None:
 _register_builtin()
 
 __all__ = ["BACKENDS", "Env", "MjxEnv", "State", "Wrapper", "EpisodeWrapper", "AutoResetWrapper",
-           "VmapWrapper", "make_env", "brax_env", "register", "available", "has_expert"]
+           "VmapWrapper", "ForeignEnv", "adapt", "make_env", "brax_env", "register",
+           "register_object", "is_env_object", "available", "has_expert"]

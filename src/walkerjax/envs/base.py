@@ -2,8 +2,9 @@
 
 An environment is a pair of pure functions ``reset(key) -> State`` and ``step(state, action) -> State``
 acting on ONE environment; batch them with ``jax.vmap`` (see :class:`walkerjax.envs.wrappers.VmapWrapper`).
-Field names follow Brax (``pipeline_state``, ``obs``, ``reward``, ``done``, ``metrics``, ``info``) so
-code written against Brax / MuJoCo Playground environments reads the same here.
+Field names follow Brax (``pipeline_state``, ``obs``, ``reward``, ``done``, ``metrics``, ``info``), so
+Brax's trainers run walkerjax envs; Brax and MuJoCo Playground envs (Playground's state holds
+``data``) run in walkerjax through :mod:`walkerjax.envs.foreign`.
 
 Physics backends (``BACKENDS``): ``"jax"`` and ``"warp"`` are MJX's implementations
 (``pipeline_state`` is an ``mjx.Data``); ``"mujoco"`` is native C MuJoCo on a CPU thread pool,

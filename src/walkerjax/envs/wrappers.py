@@ -141,8 +141,11 @@ class AutoResetWrapper(Wrapper):
         def pick(a, b):
             return jnp.where(done, a, b)
 
-        # mjx.Data.where handles the Warp backend's unbatched contact buffers too.
-        pipeline = state.pipeline_state.where(done, fresh.pipeline_state)
+        # mjx.Data.where handles the Warp backend's unbatched contact buffers too; a foreign
+        # physics state without it is picked leaf by leaf.
+        where = getattr(state.pipeline_state, "where", None)
+        pipeline = (where(done, fresh.pipeline_state) if where is not None
+                    else jax.tree.map(pick, fresh.pipeline_state, state.pipeline_state))
         # Per-episode info (step counter, controller modes, ...) restarts; what describes the
         # transition just taken (truncation, terminal obs, completed stats) is kept.
         carried = {k: v for k, v in state.info.items() if k not in _TRANSITION_INFO}
