@@ -157,3 +157,17 @@ def test_bad_condition_options_are_refused():
                        (dict(ramp_jitter=0.05, backend="mujoco"), "backend='mujoco'")]:
         with pytest.raises(ValueError, match=match):
             PassiveWalker(**bad)
+
+
+def test_conditions_are_sweep_axes():
+    """Conditions are env options, so `sweep` takes them as grid axes (`env.NAME`): each value is
+    its own compiled program, seeds of one value share it; configs refuse a bad value up front."""
+    from walkerjax.config import ConfigError, TrainConfig
+    from walkerjax.sweep import expand_grid
+
+    jobs = expand_grid(TrainConfig(), {"env.ramp_jitter": [0.0, 0.04], "seed": [0, 1]})
+    assert [(j[1].env_overrides["ramp_jitter"], j[1].seed) for j in jobs] == [
+        (0.0, 0), (0.0, 1), (0.04, 0), (0.04, 1)]
+    assert len({j[1].static_key() for j in jobs}) == 2
+    with pytest.raises(ConfigError, match="env.ramp_jitter"):
+        TrainConfig(env_overrides={"ramp_jitter": 0.5}).validate().check_env()
