@@ -4,7 +4,7 @@ Default slice: 3 seeds x 2 reward scales x 4 learning rates = 24 PPO jobs on the
 The sequential baseline is the best case for one-by-one runs: one compiled program, called per job
 with that job's hyperparameters (no recompiles).
 
-    python benchmarks/sweep_vs_sequential.py --num-envs 1024 --iterations 20
+    python benchmarks/sweep_vs_sequential.py --num-envs 1024 --iterations 20 [--backend warp]
 """
 
 from __future__ import annotations
@@ -28,8 +28,9 @@ def main():
     p.add_argument("--num-envs", type=int, default=1024)
     p.add_argument("--rollout-length", type=int, default=32)
     p.add_argument("--iterations", type=int, default=20)
+    p.add_argument("--backend", default="jax", choices=("jax", "warp", "mujoco"))
     args = p.parse_args()
-    cfg = wj.TrainConfig(env="passive_walker", num_envs=args.num_envs,
+    cfg = wj.TrainConfig(env="passive_walker", num_envs=args.num_envs, backend=args.backend,
                          rollout_length=args.rollout_length,
                          total_steps=args.num_envs * args.rollout_length * args.iterations, segments=1)
     t = time.perf_counter()
@@ -60,12 +61,13 @@ def main():
     rows = [["vmapped sweep (1 call)", n_jobs, res.compile_seconds, sweep_wall - res.compile_seconds,
              total / (sweep_wall - res.compile_seconds)],
             ["one by one (1 program)", n_jobs, seq_compile, seq_run, total / seq_run]]
-    table(f"{n_jobs} jobs x {steps_per_job:,d} env steps, num_envs {args.num_envs}",
+    table(f"{n_jobs} jobs x {steps_per_job:,d} env steps, num_envs {args.num_envs}, "
+          f"backend {args.backend}",
           ["mode", "jobs", "compile s", "run s", "env steps/s (all jobs)"], rows)
     print(f"speed-up of the vmapped sweep: {seq_run / (sweep_wall - res.compile_seconds):.2f}x; "
           f"max |final_return| difference sweep vs one-by-one: {diff:.2e}")
-    write("sweep_vs_sequential", {
-        "grid": GRID, "num_envs": args.num_envs, "rollout_length": args.rollout_length,
+    write(f"sweep_vs_sequential_{args.backend}", {
+        "grid": GRID, "backend": args.backend, "num_envs": args.num_envs, "rollout_length": args.rollout_length,
         "iterations": args.iterations, "jobs": n_jobs, "env_steps_per_job": steps_per_job,
         "sweep": {"compile_s": res.compile_seconds, "run_s": sweep_wall - res.compile_seconds,
                   "env_steps_per_s": total / (sweep_wall - res.compile_seconds)},

@@ -64,3 +64,17 @@ def test_bipedal_walker_on_warp_tracks_jax_backend():
     assert np.all(swing > 0.3)          # the heuristic lifted and swung a leg in every world
     # measured: 1.5e-6 after 10 steps, 2.4e-4 after 40 (float32, different solver code)
     np.testing.assert_allclose(q_warp, q_jax, atol=5e-3)
+
+
+def test_sweep_on_warp_matches_the_job_run_alone():
+    """A sweep on the Warp backend (2 seeds x 8 envs: one batch of 16 worlds, the shared contact
+    buffers kept once for both jobs) gives the second job the curves it has when run alone with
+    `train`. Before, MuJoCo Warp's single vmap level failed on the sweep's nested job x env axes."""
+    cfg = wj.TrainConfig(env="passive_walker", backend="warp", total_steps=2 * 8 * 16, num_envs=8,
+                         rollout_length=16, segments=1, epochs=1, minibatches=2)
+    swept = wj.sweep(cfg, {"seed": [0, 1]}, progress=False)
+    alone = wj.train(cfg.replace(seed=1), progress=False)
+    # measured: rollout rewards equal, losses within 1e-6 relative (summation order in the batch)
+    for k in ("rollout_reward", "value_loss", "policy_loss"):
+        np.testing.assert_allclose(swept.metrics[1][k], alone.metrics[k], rtol=1e-4, atol=1e-7)
+    assert not np.allclose(swept.metrics[0]["rollout_reward"], swept.metrics[1]["rollout_reward"])

@@ -120,24 +120,66 @@ def _to_host(tree):
     return multihost_utils.process_allgather(tree, tiled=True)   # global arrays need tiled
 
 
-def _programs(program: Program, mesh: Mesh):
-    """(init, run_segment) over a job axis: ``jit(vmap(f))`` on one device; on several, ``shard_map``
-    over the mesh with each device vmapping its block of jobs (in and out sharded along ``AXIS``;
-    init's warm-start params, shared by all jobs, replicated)."""
+def shared_leaves(state) -> list[bool]:
+    """Per leaf of a sweep's stacked train state (``jax.tree.leaves`` order): whether it is physics
+    data that all worlds share (MuJoCo Warp's contact and constraint buffers and index arrays,
+    which ``mjx.Data.where`` also keeps whole). A sweep keeps one copy of those for all its jobs,
+    so the physics sees one batch of jobs x envs worlds, as MuJoCo Warp's single vmap level
+    needs. On the JAX and native backends no leaf is shared."""
+    flags = jax.tree.map(lambda _: False, state)
+    data = state.env_state.pipeline_state
+    if getattr(data, "where", None) is not None:
+        no = jax.tree.map(lambda _: np.zeros((), bool), data)
+        per_world = no.where(np.bool_(True), jax.tree.map(lambda _: np.ones((), bool), data))
+        flags = flags._replace(env_state=flags.env_state.replace(
+            pipeline_state=jax.tree.map(lambda b: not bool(b), per_world)))
+    return jax.tree.leaves(flags)
+
+
+def _split(state, shared: list[bool]) -> tuple[list, list]:
+    """(per-job leaves, shared leaves) of a train state."""
+    leaves = jax.tree.leaves(state)
+    return ([x for x, s in zip(leaves, shared) if not s], [x for x, s in zip(leaves, shared) if s])
+
+
+def _merge(treedef, shared: list[bool], per_job: list, common: list):
+    per_job, common = iter(per_job), iter(common)
+    return jax.tree.unflatten(treedef, [next(common) if s else next(per_job) for s in shared])
+
+
+def _init_program(program: Program, mesh: Mesh):
+    """``init`` over a job axis: jit, on several devices ``shard_map`` over the mesh (keys and
+    hyperparameters split along ``AXIS``; the warm-start params, shared by all jobs, replicated)."""
     # Jobs are initialised one after another (lax.map) rather than vmapped: a vmapped orthogonal
     # init is a batched QR, which deadlocks jaxlib 0.10's CPU LAPACK thread pool; init is cheap.
     def init(keys, hps, start):
         return jax.lax.map(lambda a: program.init(*a, start), (keys, hps))
 
-    fns = init, jax.vmap(program.run_segment)
+    if mesh.devices.size > 1:
+        spec = PartitionSpec(AXIS)
+        init = jax.shard_map(init, mesh=mesh, in_specs=(spec, spec, PartitionSpec()),
+                             out_specs=spec, check_vma=False)
+    return jax.jit(init)
+
+
+def _segment_program(program: Program, mesh: Mesh, treedef, shared: list[bool]):
+    """``run_segment`` vmapped over the job axis, on (per-job leaves, shared leaves, hps): the
+    shared leaves (:func:`shared_leaves`) are one copy for all jobs. On several devices
+    ``shard_map`` over the mesh, each device vmapping its block of jobs (shared leaves
+    replicated)."""
+    def run_segment(per_job, common, hps):
+        state, metrics = program.run_segment(_merge(treedef, shared, per_job, common), hps)
+        return (*_split(state, shared), metrics)
+
+    seg = jax.vmap(run_segment, in_axes=(0, None, 0), out_axes=(0, None, 0))
     if mesh.devices.size > 1:
         spec = PartitionSpec(AXIS)
         # check_vma=False: the per-device program is the unchanged single-device training program
         # and has no collectives, so there is nothing for the varying-axes type check to verify
         # (and MJX / Warp custom calls need not carry its rules).
-        fns = tuple(jax.shard_map(f, mesh=mesh, in_specs=specs, out_specs=spec, check_vma=False)
-                    for f, specs in zip(fns, ((spec, spec, PartitionSpec()), (spec, spec))))
-    return tuple(jax.jit(f) for f in fns)
+        seg = jax.shard_map(seg, mesh=mesh, in_specs=(spec, PartitionSpec(), spec),
+                            out_specs=(spec, PartitionSpec(), spec), check_vma=False)
+    return jax.jit(seg)
 
 
 def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=None,
@@ -197,11 +239,14 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
     per_job_params: list[dict | None] = [None] * len(jobs)
     compile_s, run_s, run_steps = 0.0, 0.0, 0
     for g, idx in enumerate(groups.values()):
-        program = Program(jobs[idx[0]][1])
-        init_fn, seg_fn = _programs(program, mesh)
+        size = chunk_size or len(idx)
+        first = jobs[idx[0]][1]
+        # MuJoCo Warp's shared buffers hold every world of a device's jobs
+        worlds = -(-min(size, len(idx)) // n_dev) * first.num_envs
+        program = Program(first, warp_worlds=worlds)
+        init_fn = _init_program(program, mesh)
         warm = _put(load_warm_start(program), mesh, PartitionSpec())   # shared by all jobs
         compiled: dict[int, tuple] = {}          # padded chunk size -> compiled (init, segment)
-        size = chunk_size or len(idx)
         for start in range(0, len(idx), size):
             chunk = idx[start:start + size]
             padded = -(-len(chunk) // n_dev) * n_dev
@@ -211,10 +256,16 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
             if padded not in compiled:
                 init = init_fn.lower(keys, hps, warm).compile()
                 state, bc = init(keys, hps, warm)
-                compiled[padded] = init, None if bc_only else seg_fn.lower(state, hps).compile()
+                shared, treedef = shared_leaves(state), jax.tree.structure(state)
+                per_job, common = _split(state, shared)
+                seg = None if bc_only else _segment_program(program, mesh, treedef, shared).lower(
+                    per_job, [x[0] for x in common], hps).compile()
+                compiled[padded] = init, seg, shared, treedef
             else:
                 state, bc = compiled[padded][0](keys, hps, warm)
-            seg = compiled[padded][1]
+            seg, shared, treedef = compiled[padded][1:]
+            per_job, common = _split(state, shared)
+            common = [x[0] for x in common]            # the first job's copy serves all jobs
             compile_s += time.perf_counter() - t
             c0 = program.config
             if bc_only:      # behaviour cloning happens inside init: its metrics are the job's
@@ -226,7 +277,7 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
             history = []
             for s in range(c0.num_segments):
                 t = time.perf_counter()
-                state, m = seg(state, hps)
+                per_job, common, m = seg(per_job, common, hps)
                 m = {k: v[:len(chunk)] for k, v in _to_host(m).items()}   # padding dropped here
                 m = program.with_env_steps(m)
                 dt = time.perf_counter() - t
@@ -240,6 +291,7 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
                     printer.update({"env_steps": int(m["env_steps"][0, -1]),
                                     "steps_per_second": steps / dt, **_progress(m)})
             full = {k: np.concatenate([h[k] for h in history], axis=1) for k in history[0]}
+            state = _merge(treedef, shared, per_job, common)   # params are all per-job leaves
             _store(chunk, full, _to_host(program.params(state)) if keep_params else None,
                    per_job_metrics, per_job_params)
             if out_dir and lead and any(m is None for m in per_job_metrics):

@@ -60,12 +60,14 @@ class TrainState(NamedTuple):
 class Program:
     """Pure training functions for one static configuration (see module docstring)."""
 
-    def __init__(self, config: TrainConfig):
+    def __init__(self, config: TrainConfig, warp_worlds: int | None = None):
+        """``warp_worlds``: worlds the Warp backend's shared contact buffers are sized for
+        (default ``num_envs``; a sweep passes its jobs x envs)."""
         self.config = config.validate()
         c = self.config
         overrides = dict(c.env_overrides)
         if c.backend == "warp":
-            overrides.setdefault("warp_worlds", c.num_envs)
+            overrides.setdefault("warp_worlds", warp_worlds or c.num_envs)
         self.env = make_env(c.env, backend=c.backend, episode_seconds=c.episode_seconds, **overrides)
         self.has_expert = self.env.unwrapped.expert_action is not None
         self.clones = c.bc_init or c.algo == "bc"       # behaviour cloning in init
