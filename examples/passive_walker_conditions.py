@@ -15,9 +15,14 @@ and condition the mean +- std over its runs, e.g. training seeds), prints the ta
 Train a policy under randomisation with the main job's recipe plus per-episode conditions
 (MJX backend: the per-episode model needs it):
 
-    walkerjax train passive_walker --config examples/quickstart.yaml --seed 0 --out runs/randomized_s0 \\
+    walkerjax train passive_walker --config examples/quickstart.yaml --seed 0 --out runs/dr_quickstart_s0 \\
         --set backend=jax env.ramp_jitter=0.04 env.friction_jitter=0.5 env.torso_mass_jitter=0.3 \\
               env.push_speed=0.3 env.push_interval=2.0 env.reset_noise=0.04
+
+and with the imitation term decaying to 0 at half of training (the README's ``dr_decay``, the
+most robust): the same plus ``total_steps=1000000 beta_decay=0.5 learning_rate=1e-4
+eval_episodes=32``. The nominal policies are the main job (``--config examples/quickstart.yaml
+--seed N``).
 
 The conditions are evaluated on native MuJoCo (``backend="mujoco"``, fixed values build the model
 itself), which compiles in seconds on a CPU.
