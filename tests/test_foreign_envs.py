@@ -95,6 +95,8 @@ def test_config_takes_env_objects(cartpole):
     env = we.make_env("balance")
     assert env.episode_length == 1000 and isinstance(env.unwrapped, we.ForeignEnv)
     assert we.make_env("balance", episode_seconds=2.0).episode_length == 200
+    with pytest.raises(ValueError, match="'passive_walker' is taken"):
+        we.register_object(we.adapt(other), name="passive_walker")
     with pytest.raises(ConfigError, match="env object"):
         wj.TrainConfig(env=42).validate()
     with pytest.raises(ConfigError, match="its own physics"):

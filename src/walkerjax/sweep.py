@@ -246,7 +246,7 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
         program = Program(first, warp_worlds=worlds)
         init_fn = _init_program(program, mesh)
         warm = _put(load_warm_start(program), mesh, PartitionSpec())   # shared by all jobs
-        compiled: dict[int, tuple] = {}          # padded chunk size -> compiled (init, segment)
+        compiled: dict[int, list] = {}   # padded chunk size -> [init, segment, shared, treedef]
         for start in range(0, len(idx), size):
             chunk = idx[start:start + size]
             padded = -(-len(chunk) // n_dev) * n_dev
@@ -256,16 +256,15 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
             if padded not in compiled:
                 init = init_fn.lower(keys, hps, warm).compile()
                 state, bc = init(keys, hps, warm)
-                shared, treedef = shared_leaves(state), jax.tree.structure(state)
-                per_job, common = _split(state, shared)
-                seg = None if bc_only else _segment_program(program, mesh, treedef, shared).lower(
-                    per_job, [x[0] for x in common], hps).compile()
-                compiled[padded] = init, seg, shared, treedef
+                compiled[padded] = [init, None, shared_leaves(state), jax.tree.structure(state)]
             else:
                 state, bc = compiled[padded][0](keys, hps, warm)
-            seg, shared, treedef = compiled[padded][1:]
+            _, seg, shared, treedef = compiled[padded]
             per_job, common = _split(state, shared)
             common = [x[0] for x in common]            # the first job's copy serves all jobs
+            if seg is None and not bc_only:
+                seg = compiled[padded][1] = _segment_program(program, mesh, treedef, shared).lower(
+                    per_job, common, hps).compile()
             compile_s += time.perf_counter() - t
             c0 = program.config
             if bc_only:      # behaviour cloning happens inside init: its metrics are the job's

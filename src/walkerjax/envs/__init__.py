@@ -3,10 +3,8 @@
 from __future__ import annotations
 
 import inspect
-from typing import Callable
-
 import re
-from typing import Any
+from typing import Any, Callable
 
 from walkerjax.envs.base import BACKENDS, Env, MjxEnv, State, check_protocol
 from walkerjax.envs.foreign import BRAX_EPISODE_STEPS, ForeignEnv, adapt, is_foreign
@@ -44,6 +42,8 @@ def register_object(env: Any, name: str | None = None) -> str:
     if not is_env_object(env):
         raise TypeError(f"{type(env).__name__} is not an env: it needs reset, step, "
                         "observation_size, action_size and dt (walkerjax, Brax or Playground)")
+    if name in _REGISTRY:
+        raise ValueError(f"env name {name!r} is taken; choose another")
     adapted = adapt(env.unwrapped if isinstance(env, Env) else env)
     if name is None:
         base = re.sub(r"(?<!^)(?=[A-Z])", "_", type(env).__name__).lower()
