@@ -74,7 +74,8 @@ def test_sweep_on_warp_matches_the_job_run_alone():
                          rollout_length=16, segments=1, epochs=1, minibatches=2)
     swept = wj.sweep(cfg, {"seed": [0, 1]}, progress=False)
     alone = wj.train(cfg.replace(seed=1), progress=False)
-    # measured: rollout rewards equal, losses within 1e-6 relative (summation order in the batch)
+    # measured: rollout rewards equal to 8 digits, value losses within 1e-6 relative, policy losses
+    # (near 0) within 1e-8 absolute: summation order in the batch
     for k in ("rollout_reward", "value_loss", "policy_loss"):
         np.testing.assert_allclose(swept.metrics[1][k], alone.metrics[k], rtol=1e-4, atol=1e-7)
     assert not np.allclose(swept.metrics[0]["rollout_reward"], swept.metrics[1]["rollout_reward"])
