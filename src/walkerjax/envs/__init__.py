@@ -6,7 +6,7 @@ import inspect
 import re
 from typing import Any, Callable
 
-from walkerjax.envs.base import BACKENDS, Env, MjxEnv, State, check_protocol
+from walkerjax.envs.base import BACKENDS, STEPPING_MEMBERS, Env, MjxEnv, State, check_protocol
 from walkerjax.envs.foreign import BRAX_EPISODE_STEPS, ForeignEnv, adapt, is_foreign
 from walkerjax.envs.wrappers import AutoResetWrapper, EpisodeWrapper, VmapWrapper, Wrapper
 
@@ -40,8 +40,8 @@ def register_object(env: Any, name: str | None = None) -> str:
     if id(env) in _OBJECTS:
         return _OBJECTS[id(env)][0]
     if not is_env_object(env):
-        raise TypeError(f"{type(env).__name__} is not an env: it needs reset, step, "
-                        "observation_size, action_size and dt (walkerjax, Brax or Playground)")
+        raise TypeError(f"{type(env).__name__} is not an env: it needs "
+                        f"{', '.join(STEPPING_MEMBERS)} (walkerjax, Brax or Playground)")
     if name in _REGISTRY:
         raise ValueError(f"env name {name!r} is taken; choose another")
     adapted = adapt(env.unwrapped if isinstance(env, Env) else env)

@@ -93,6 +93,9 @@ class Env:
         return self
 
 
+# What any env, walkerjax's or a foreign one (walkerjax.envs.foreign), must have to be stepped.
+STEPPING_MEMBERS = ("reset", "step", "observation_size", "action_size", "dt")
+
 # Optional capabilities of a raw env, and what each must be when present (not None):
 CAPABILITIES = {
     "expert_action": "a method State -> action (a built-in expert: behaviour cloning, imitation, "
@@ -111,8 +114,7 @@ def check_protocol(env: Env) -> Env:
     returns ``env``."""
     raw = getattr(env, "unwrapped", None)
     name = type(raw if raw is not None else env).__name__
-    missing = [m for m in ("reset", "step", "observation_size", "action_size", "dt", "unwrapped")
-               if not hasattr(env, m)]
+    missing = [m for m in (*STEPPING_MEMBERS, "unwrapped") if not hasattr(env, m)]
     if missing or not isinstance(raw, Env):
         raise TypeError(f"env {name} does not implement walkerjax.envs.base.Env: "
                         f"{'missing ' + ', '.join(missing) if missing else 'unwrapped is not an Env'}")

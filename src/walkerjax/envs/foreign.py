@@ -30,15 +30,14 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from walkerjax.envs.base import Env, State
+from walkerjax.envs.base import STEPPING_MEMBERS, Env, State
 
 BRAX_EPISODE_STEPS = 1000   # brax.training.agents.ppo.train's default episode_length
 
 
 def is_foreign(env: Any) -> bool:
     """Whether ``env`` is a Brax or Playground style env that is not a walkerjax :class:`Env`."""
-    return not isinstance(env, Env) and all(
-        hasattr(env, m) for m in ("reset", "step", "observation_size", "action_size", "dt"))
+    return not isinstance(env, Env) and all(hasattr(env, m) for m in STEPPING_MEMBERS)
 
 
 class ForeignEnv(Env):
@@ -48,8 +47,8 @@ class ForeignEnv(Env):
 
     def __init__(self, env: Any):
         if not is_foreign(env):
-            raise TypeError(f"{type(env).__name__} is not a Brax or Playground env (reset, step, "
-                            "observation_size, action_size, dt)")
+            raise TypeError(f"{type(env).__name__} is not a Brax or Playground env (it needs "
+                            f"{', '.join(STEPPING_MEMBERS)})")
         self.foreign = env
         self._dt = float(env.dt)   # read once: some envs derive it from their (traceable) model
         shape = jax.eval_shape(env.reset, jax.random.PRNGKey(0))
