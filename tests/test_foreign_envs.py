@@ -22,6 +22,18 @@ import walkerjax.envs as we  # noqa: E402
 from walkerjax.config import ConfigError  # noqa: E402
 
 
+@pytest.fixture(scope="module", autouse=True)
+def registry_restored():
+    """The envs these tests register (TrainConfig(env=obj)) leave the registry afterwards, so
+    tests of the built-in envs that run later in the same process see only those."""
+    saved, objects = dict(we._REGISTRY), dict(we._OBJECTS)
+    yield
+    we._REGISTRY.clear()
+    we._REGISTRY.update(saved)
+    we._OBJECTS.clear()
+    we._OBJECTS.update(objects)
+
+
 @pytest.fixture(scope="module")
 def cartpole():
     # impl="jax": MJX's JAX implementation (Playground's default, Warp, compiles slowly on CPU)
