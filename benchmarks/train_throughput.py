@@ -2,8 +2,13 @@
 from the persistent compilation cache.
 
     python benchmarks/train_throughput.py --num-envs 4096 --iterations 20
-Prints a table and writes train_throughput.json. "env steps" are control steps (5 physics steps
-each at the default 200 Hz); the physics-only figure drives the same env with the FSM expert.
+    python benchmarks/train_throughput.py --config examples/bipedal_walker.yaml --seeds 3 \\
+        --num-envs 1024 --set epochs=10 minibatches=16 --iterations 8 --no-cached-run
+Prints a table and writes train_throughput.json. "env steps" are control steps; the
+physics-only figure drives the same env, at the same total batch (envs x seeds), with its expert
+controller. ``--seeds K`` above 1 trains K seeds vmapped in one program (``walkerjax.sweep``),
+and its throughput counts the env steps of all K jobs. ``--config`` and ``--set`` set the recipe
+(PPO on the passive walker with 8 minibatches by default).
 """
 
 from __future__ import annotations
@@ -16,10 +21,11 @@ import jax
 from common import compile_and_time, table, write
 
 import walkerjax as wj
+from walkerjax.config_io import apply_overrides, load_config
 
 
-def physics_only(num_envs: int, steps: int) -> float:
-    env = wj.make_env("passive_walker")
+def physics_only(env_name: str, num_envs: int, steps: int) -> float:
+    env = wj.make_env(env_name)
     expert = jax.vmap(env.unwrapped.expert_action)
 
     def run(keys):
@@ -33,38 +39,62 @@ def physics_only(num_envs: int, steps: int) -> float:
     return num_envs * steps / median_s
 
 
+def timed_run(cfg: wj.TrainConfig, seeds: int) -> tuple[float, float]:
+    """(steady-state env steps/s over all jobs, compile seconds) of one training run."""
+    if seeds == 1:
+        r = wj.train(cfg, progress=False)
+    else:
+        r = wj.sweep(cfg, {"seed": list(range(seeds))}, progress=False)
+    return r.steps_per_second, r.compile_seconds
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--config", help="YAML/JSON recipe (default: PPO on the passive walker)")
+    p.add_argument("--set", dest="overrides", nargs="*", default=[], metavar="KEY=VALUE")
     p.add_argument("--num-envs", type=int, nargs="+", default=[4096])
     p.add_argument("--rollout-length", type=int, default=32)
     p.add_argument("--iterations", type=int, default=20)
-    p.add_argument("--arch", default="tiny")
+    p.add_argument("--arch", default=None, help="network preset (default: the recipe's, else tiny)")
+    p.add_argument("--seeds", type=int, default=1, help="seeds trained vmapped in one program")
+    p.add_argument("--no-cached-run", action="store_true",
+                   help="skip the second run that measures compile time from the disk cache")
     args = p.parse_args()
+    base = load_config(args.config) if args.config else wj.TrainConfig(
+        env="passive_walker", minibatches=8, arch="tiny")
+    base = apply_overrides(base, args.overrides)
+    if args.arch:
+        base = base.replace(arch=args.arch)
     cache = tempfile.mkdtemp(prefix="wj_cache_")
     jax.config.update("jax_compilation_cache_dir", cache)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
     rows, results = [], []
     for n in args.num_envs:
-        cfg = wj.TrainConfig(env="passive_walker", num_envs=n, rollout_length=args.rollout_length,
-                             total_steps=n * args.rollout_length * args.iterations,
-                             segments=max(2, args.iterations // 5), arch=args.arch, minibatches=8)
-        cold = wj.train(cfg, progress=False)
-        warm = wj.train(cfg, progress=False)          # same program: compile hits the disk cache
-        phys = physics_only(n, args.rollout_length * 5)
-        frac = 1.0 - warm.steps_per_second / phys
-        rows.append([n, args.arch, warm.steps_per_second, phys, f"{frac:.0%}",
-                     cold.compile_seconds, warm.compile_seconds])
-        results.append({"num_envs": n, "arch": args.arch, "rollout_length": args.rollout_length,
-                        "train_env_steps_per_s": warm.steps_per_second,
-                        "train_env_steps_per_s_cold_run": cold.steps_per_second,
+        cfg = base.replace(num_envs=n, rollout_length=args.rollout_length, checkpoint=False,
+                           total_steps=n * args.rollout_length * args.iterations,
+                           segments=max(2, args.iterations // 5))
+        cold, compile_cold = timed_run(cfg, args.seeds)
+        warm, compile_cached = (cold, float("nan")) if args.no_cached_run else \
+            timed_run(cfg, args.seeds)       # same program: compile hits the disk cache
+        phys = physics_only(cfg.env, n * args.seeds, args.rollout_length * 5)
+        frac = 1.0 - warm / phys
+        rows.append([cfg.env, n, args.seeds, cfg.epochs, cfg.minibatches, warm, phys,
+                     f"{frac:.0%}", compile_cold, compile_cached])
+        results.append({"env": cfg.env, "num_envs": n, "seeds": args.seeds,
+                        "networks": [list(h) for h in cfg.networks],
+                        "rollout_length": args.rollout_length, "epochs": cfg.epochs,
+                        "minibatches": cfg.minibatches,
+                        "train_env_steps_per_s": warm,
+                        "train_env_steps_per_s_cold_run": cold,
                         "physics_only_env_steps_per_s": phys,
                         "learning_time_fraction": frac,
-                        "compile_s_cold": cold.compile_seconds,
-                        "compile_s_cached": warm.compile_seconds})
-    table("PPO training vs physics-only on the passive walker (env steps = control steps)",
-          ["num_envs", "arch", "train steps/s", "physics-only steps/s", "learning share",
-           "compile cold s", "compile cached s"], rows)
-    write("train_throughput", {"results": results})
+                        "compile_s_cold": compile_cold,
+                        "compile_s_cached": compile_cached})
+        print(results[-1], flush=True)
+        write("train_throughput", {"results": results})     # partial results survive a cut
+    table("PPO training vs physics-only (env steps = control steps; all seeds' jobs counted)",
+          ["env", "num_envs", "seeds", "epochs", "minibatches", "train steps/s",
+           "physics-only steps/s", "learning share", "compile cold s", "compile cached s"], rows)
 
 
 if __name__ == "__main__":
