@@ -6,7 +6,7 @@ from the persistent compilation cache.
         --num-envs 1024 --set epochs=10 minibatches=16 --iterations 8 --no-cached-run
 Prints a table and writes train_throughput.json. "env steps" are control steps; the
 physics-only figure drives the same env, at the same total batch (envs x seeds), with its expert
-controller. ``--seeds K`` above 1 trains K seeds vmapped in one program (``walkerjax.sweep``),
+controller and the recipe's backend. ``--seeds K`` above 1 trains K seeds vmapped in one program (``walkerjax.sweep``),
 and its throughput counts the env steps of all K jobs. ``--config`` and ``--set`` set the recipe
 (PPO on the passive walker with 8 minibatches by default).
 """
@@ -24,8 +24,8 @@ import walkerjax as wj
 from walkerjax.config_io import apply_overrides, load_config
 
 
-def physics_only(env_name: str, num_envs: int, steps: int) -> float:
-    env = wj.make_env(env_name)
+def physics_only(cfg: wj.TrainConfig, num_envs: int, steps: int) -> float:
+    env = wj.make_env(cfg.env, backend=cfg.backend, **dict(cfg.env_overrides))
     expert = jax.vmap(env.unwrapped.expert_action)
 
     def run(keys):
@@ -76,11 +76,11 @@ def main():
         cold, compile_cold = timed_run(cfg, args.seeds)
         warm, compile_cached = (cold, float("nan")) if args.no_cached_run else \
             timed_run(cfg, args.seeds)       # same program: compile hits the disk cache
-        phys = physics_only(cfg.env, n * args.seeds, args.rollout_length * 5)
+        phys = physics_only(cfg, n * args.seeds, args.rollout_length * 5)
         frac = 1.0 - warm / phys
-        rows.append([cfg.env, n, args.seeds, cfg.epochs, cfg.minibatches, warm, phys,
+        rows.append([cfg.env, cfg.backend, n, args.seeds, cfg.epochs, cfg.minibatches, warm, phys,
                      f"{frac:.0%}", compile_cold, compile_cached])
-        results.append({"env": cfg.env, "num_envs": n, "seeds": args.seeds,
+        results.append({"env": cfg.env, "backend": cfg.backend, "num_envs": n, "seeds": args.seeds,
                         "networks": [list(h) for h in cfg.networks],
                         "rollout_length": args.rollout_length, "epochs": cfg.epochs,
                         "minibatches": cfg.minibatches,
@@ -93,7 +93,7 @@ def main():
         print(results[-1], flush=True)
         write("train_throughput", {"results": results})     # partial results survive a cut
     table("PPO training vs physics-only (env steps = control steps; all seeds' jobs counted)",
-          ["env", "num_envs", "seeds", "epochs", "minibatches", "train steps/s",
+          ["env", "backend", "num_envs", "seeds", "epochs", "minibatches", "train steps/s",
            "physics-only steps/s", "learning share", "compile cold s", "compile cached s"], rows)
 
 

@@ -34,11 +34,12 @@ from walkerjax.training import Program
 EXAMPLES = Path(__file__).resolve().parent
 
 
-def phase(name: str, config, grid: dict, eval_episodes: int, log) -> list[dict]:
+def phase(name: str, config, grid: dict, eval_episodes: int, log,
+          time_limit_s: float | None = None) -> list[dict]:
     """One sweep; returns a row per job with its grid values, evaluation and curve."""
     log(f"--- {name}: {config.env}, grid {grid}, {config.total_steps:,} steps per job")
     t = time.perf_counter()
-    result = wj.sweep(config, grid, keep_params=True, progress=True)
+    result = wj.sweep(config, grid, keep_params=True, progress=True, time_limit_s=time_limit_s)
     wall = time.perf_counter() - t
     rows = []
     for row, cfg, params, metrics in zip(result.rows, result.configs, result.params,
@@ -49,7 +50,7 @@ def phase(name: str, config, grid: dict, eval_episodes: int, log) -> list[dict]:
                      "env_steps": np.asarray(metrics["env_steps"]).tolist(),
                      "episode_return": np.asarray(metrics["episode_return"]).tolist(),
                      "config": cfg, "params": params})
-        log(f"{name} {dict((k, row[k]) for k in grid)}: return {summary['mean_return']:.1f} "
+        log(f"{name} {dict((k, row[k]) for k in grid)} after {row['env_steps']:,} steps: return {summary['mean_return']:.1f} "
             f"+- {summary['std_return']:.1f}, finish {summary['finish_rate']:.2f}, "
             f"falls {summary['fall_rate']:.2f}")
     log(f"{name}: {wall:.0f} s wall (compile {result.compile_seconds:.0f} s), "
@@ -78,13 +79,20 @@ def run(args, log=print) -> dict:
     scratch = normal.replace(env="bipedal_walker_hardcore", total_steps=args.hardcore_steps)
     transfer = recipe("bipedal_walker_hardcore.yaml", args.hardcore_steps)
     rows = []
+    deadline = None if args.time_limit is None else time.perf_counter() + args.time_limit
+
+    def budget():   # a phase's training time: what is left, less a reserve for its evaluation
+        return None if deadline is None else max(0.0, deadline - time.perf_counter()
+                                                 - args.eval_reserve)
+
     if "normal" in args.phases:
         grid = {**args.normal_grid, "seed": args.seeds}
-        rows += phase("normal", normal, grid, args.eval_episodes, log)
+        rows += phase("normal", normal, grid, args.eval_episodes, log, budget())
         for r in rows:
             save_run(r["config"], r["params"], out / ("normal_" + "_".join(f"{k}{r[k]}" for k in grid)))
     if "scratch" in args.phases:
-        rows += phase("hardcore_scratch", scratch, {"seed": args.seeds}, args.eval_episodes, log)
+        rows += phase("hardcore_scratch", scratch, {"seed": args.seeds}, args.eval_episodes, log,
+                      budget())
     if "transfer" in args.phases:
         sources = [Path(p) for p in args.transfer_from] or [out / f"normal_seed{s}" for s in args.seeds]
         missing = [str(src) for src in sources if not (src / "params").exists()]
@@ -96,7 +104,7 @@ def run(args, log=print) -> dict:
             warm = transfer.replace(init_from=str(src), seed=seed)
             rows += phase(f"hardcore_transfer_from_{src.name}", warm,
                           {"learning_rate": args.transfer_lrs, "clip_eps": args.transfer_clips},
-                          args.eval_episodes, log)
+                          args.eval_episodes, log, budget())
     tag = "_".join(p for p in PHASES if p in args.phases)
     report = [{k: v for k, v in r.items() if k not in ("config", "params", "env_steps",
                                                         "episode_return")} for r in rows]
@@ -148,6 +156,11 @@ def main():
     p.add_argument("--transfer-lrs", type=float, nargs="+", default=[1e-4, 3e-5])
     p.add_argument("--transfer-clips", type=float, nargs="+", default=[0.3, 0.4])
     p.add_argument("--eval-episodes", type=int, default=100)
+    p.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
+                   help="wall-clock budget for all phases: each phase's sweep stops after the "
+                        "segment that passes it, less --eval-reserve, and is evaluated as it is")
+    p.add_argument("--eval-reserve", type=float, default=60.0, metavar="SECONDS",
+                   help="time kept back from --time-limit for each phase's evaluation")
     p.add_argument("--phases", nargs="+", choices=PHASES, default=list(PHASES),
                    help="which phases to run (transfer reads --out/normal_seed<S>/ of an earlier "
                         "normal phase)")

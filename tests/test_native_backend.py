@@ -265,10 +265,101 @@ def test_physics_state_interface_and_errors():
     np.testing.assert_allclose(moved.qpos, d.qpos + 1.0)
     picked = moved.where(jnp.asarray(True), d)
     np.testing.assert_array_equal(picked.qpos, d.qpos)
-    with pytest.raises(ValueError, match="not implemented for BipedalWalker"):
-        make_env("bipedal_walker", backend="mujoco")
     with pytest.raises(ValueError, match="mujoco_threads must be an integer >= 0"):
         make_env("passive_walker", backend="mujoco", mujoco_threads=-1)
-    with pytest.raises(NotImplementedError, match="per-step models"):
+    with pytest.raises(ValueError, match="lists no MjxEnv.native_model_fields"):
         env.unwrapped.physics_step(d, jnp.zeros(12), model=env.unwrapped.mjx_model)
     assert env.unwrapped.mujoco_threads >= 1 and make_env("go1").unwrapped.mujoco_threads is None
+
+
+# --- BipedalWalker: per-step model values and mocap contact slots ----------------------------------------
+BW_STEPS = 50               # 1 s at 50 Hz
+
+
+@pytest.fixture(scope="module")
+def bipedal():
+    mjx_env = make_env("bipedal_walker", auto_reset=False)
+    nat_env = make_env("bipedal_walker", backend="mujoco", auto_reset=False, mujoco_threads=2)
+
+    def program(env, closed_loop):
+        @jax.jit
+        def run(key, actions):
+            s = env.reset(key)
+
+            def body(s, a):
+                a = env.unwrapped.expert_action(s) if closed_loop else a
+                s = env.step(s, a)
+                return s, {"action": a, "qpos": s.pipeline_state.qpos, "obs": s.obs,
+                           "reward": s.reward, "done": s.done}
+            return s.obs, jax.lax.scan(body, s, actions)[1]
+        return run
+
+    dummy = jnp.zeros((BW_STEPS, 4))
+    mjx_obs0, mjx = _np(program(mjx_env, True)(KEY, dummy))       # the heuristic, closed loop
+    nat_obs0, nat = _np(program(nat_env, False)(KEY, mjx["action"]))  # its actions, natively
+    return {"mjx_obs0": mjx_obs0, "mjx": mjx, "nat_obs0": nat_obs0, "nat": nat, "env": nat_env}
+
+
+def test_bipedal_native_tracks_mjx_jax(bipedal):
+    mjx, nat = bipedal["mjx"], bipedal["nat"]
+    np.testing.assert_array_equal(bipedal["nat_obs0"], bipedal["mjx_obs0"])   # same reset
+    # a real gait start: the hull moves on, the hips swing, nobody falls
+    assert mjx["qpos"][-1, 0] - mjx["qpos"][0, 0] > 0.05 and not mjx["done"].any()
+    assert np.ptp(mjx["qpos"][:, 4]) > 0.3
+    dq = np.abs(nat["qpos"] - mjx["qpos"])
+    print(f"\nBipedalWalker native vs MJX-JAX, heuristic actions: max |dqpos| 1 step {dq[0].max():.1e}, "
+          f"10 steps {dq[:10].max():.1e}, 1 s {dq.max():.1e}")
+    # measured 6e-8, 2.6e-6, 1.4e-4: the motors (clutch frictionloss caps and joint-limit tendon
+    # ranges set per step) and the mocap contact slots reach C MuJoCo as they reach MJX
+    assert dq[0].max() < 1e-6
+    assert dq[:10].max() < 1e-4
+    assert dq.max() < 5e-3
+    np.testing.assert_allclose(nat["reward"], mjx["reward"], atol=0.02)
+    assert not nat["done"].any()
+
+
+def test_bipedal_native_rows_match_mj_step_on_their_own_models(bipedal):
+    """Three envs with different actions in one callback: each row is plain mj_step on a model
+    copy holding that env's torque caps and joint-limit ranges, at its contact slots."""
+    from walkerjax.envs import bipedal_walker as bw
+    env = bipedal["env"].unwrapped
+    keys = jax.random.split(jax.random.PRNGKey(1), 3)
+    actions = jnp.array([[0.05, -1.0, 0.3, 0.0], [1.0, 0.2, -0.6, 0.9], [0.0, 0.0, 0.0, 0.0]])
+    s0 = jax.vmap(env.reset)(keys)
+    s1 = _np(jax.jit(jax.vmap(env.step))(s0, actions))
+
+    for i in range(3):
+        s = jax.tree.map(lambda x: x[i], s0)
+        a = actions[i]
+        data0 = env._with_slots(s.pipeline_state, s.info["terrain"])
+        target = bw.SPEEDS * jnp.sign(a)
+        d0 = bw.fold_rotors(data0, target)
+        model = env.step_model(a, data0.qpos)
+        m = env.mj_model.__copy__()
+        m.dof_frictionloss[:] = np.asarray(model.dof_frictionloss)
+        m.tendon_range[:] = np.asarray(model.tendon_range)
+        d = mujoco.MjData(m)
+        d.qpos[:], d.qvel[:] = np.asarray(d0.qpos), np.asarray(d0.qvel)
+        d.mocap_pos[:], d.mocap_quat[:] = np.asarray(d0.mocap_pos), np.asarray(d0.mocap_quat)
+        d.ctrl[:] = np.asarray(target)
+        for _ in range(env.n_substeps):
+            mujoco.mj_step(m, d)
+        np.testing.assert_allclose(s1.pipeline_state.qpos[i], d.qpos, atol=2e-6)
+        np.testing.assert_allclose(s1.pipeline_state.qvel[i], d.qvel, atol=2e-4)
+    assert np.abs(np.diff(s1.pipeline_state.qvel[:, 4], axis=0)).min() > 0.1   # rows differ
+
+
+def test_bipedal_native_refusals_and_blow_ups(bipedal):
+    env = bipedal["env"].unwrapped
+    s = jax.jit(env.reset)(KEY)
+    d = s.pipeline_state
+    bad = env.mjx_model.replace(dof_damping=env.mjx_model.dof_damping + 1.0)
+    with pytest.raises(ValueError, match="changes 'dof_damping'.*native_model_fields"):
+        env.physics_step(d, jnp.zeros(4), model=bad)
+    # MuJoCo resets a simulation whose accelerations blow up; the backend returns NaN instead and
+    # the env ends the episode as an unstable fall, keeping the last finite state
+    wild = s.replace(pipeline_state=d.replace(qvel=d.qvel.at[4].set(1e30)))
+    out = jax.jit(env.step)(wild, jnp.zeros(4))
+    assert float(out.metrics["unstable"]) == 1.0 and float(out.done) == 1.0
+    assert float(out.reward) == -100.0
+    assert np.all(np.isfinite(np.asarray(out.pipeline_state.qpos)))

@@ -227,6 +227,20 @@ def test_sweep_saves_each_chunks_jobs_as_they_finish(sweep_saves):
     assert saves[-1] == result.rows
 
 
+def test_sweep_time_limit_stops_after_the_current_segment(sweep_result):
+    """A budget already spent: the first chunk runs one of its 2 segments and keeps its params
+    and metrics so far (they equal the full run's first half), the other chunks are left out."""
+    res = sweep(BASE, SWEEP_GRID, chunk_size=2, progress=False, keep_params=True, time_limit_s=0)
+    assert len(res.rows) == 2 and all(r["env_steps"] == 512 for r in res.rows)
+    for row, m in zip(res.rows, res.metrics):
+        full = sweep_result.metrics[_job(sweep_result, **{k: row[k] for k in SWEEP_GRID})]
+        assert m["episode_return"].shape == (ITERS // 2,)
+        np.testing.assert_allclose(m["policy_loss"], full["policy_loss"][:ITERS // 2], rtol=1e-5)
+    assert res.params is not None and len(res.params) == 2
+    with pytest.raises(ValueError, match="time_limit_s must be"):
+        sweep(BASE, SWEEP_GRID, time_limit_s=-1.0)
+
+
 # --- (d) metric sanity -------------------------------------------------------------------------
 def test_metrics_follow_the_schedules(base_run):
     m, c = base_run.metrics, base_run.config

@@ -358,6 +358,9 @@ def _add_sweep(sub) -> None:
     p.add_argument("--devices", type=int, default=None,
                    help="shard the jobs over the first N local devices (default: all)")
     p.add_argument("--chunk-size", type=int, default=None, help="max jobs per compiled call")
+    p.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
+                   help="stop after the segment that passes this wall-clock budget (the jobs keep "
+                        "what they learned; chunks not begun are left out)")
     p.add_argument("--force", action="store_true",
                    help="overwrite the sweep.csv/json/png already in --out")
     p.set_defaults(func=cmd_sweep)
@@ -366,6 +369,7 @@ def _add_sweep(sub) -> None:
 def cmd_sweep(args) -> int:
     _check_positive("--chunk-size", args.chunk_size)
     _check_positive("--devices", args.devices)
+    _check_positive("--time-limit", args.time_limit, minimum=0)
     if args.out:
         check_out_dir(args.out)
     cfg, grid = _load_train_config(args)
@@ -417,7 +421,7 @@ def cmd_sweep(args) -> int:
     if cfg.eval_every:
         log(f"eval_every={cfg.eval_every} is for train runs; the sweep reports final returns")
     res = sweep(cfg.replace(out_dir=None, logger="none", eval_every=0), grid, devices=devices,
-                chunk_size=args.chunk_size, out_dir=cfg.out_dir)
+                chunk_size=args.chunk_size, out_dir=cfg.out_dir, time_limit_s=args.time_limit)
     if cfg.algo == "bc":   # no env steps; R^2, unlike the loss, compares across bc_loss choices
         best = max(res.rows, key=lambda r: r["bc_test_r2"])
         score = [("best BC test R^2", f"{best['bc_test_r2']:.3f}"),

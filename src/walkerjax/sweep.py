@@ -184,7 +184,8 @@ def _segment_program(program: Program, mesh: Mesh, treedef, shared: list[bool]):
 
 def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=None,
           chunk_size: int | None = None, progress: bool = True, out_dir: str | None = None,
-          job_slice: tuple[int, int] | None = None, keep_params: bool = False) -> SweepResult:
+          job_slice: tuple[int, int] | None = None, keep_params: bool = False,
+          time_limit_s: float | None = None) -> SweepResult:
     """Runs every grid point (see the module docstring) and returns one row per job, in grid order.
 
     ``chunk_size`` caps the jobs per compiled call (to fit device memory); each chunk is padded
@@ -193,7 +194,10 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
     (see :func:`slice_jobs`); the result then holds only those jobs' rows. ``keep_params`` keeps
     each job's final policy, value and normalisers (``SweepResult.params``, in row order) for
     evaluation with ``Program(result.configs[j]).act``. With ``init_from`` every job of a group
-    starts from the same params (:func:`walkerjax.train.load_warm_start`). With ``algo="bc"``
+    starts from the same params (:func:`walkerjax.train.load_warm_start`). ``time_limit_s``
+    stops a sweep that runs past that many seconds after its current segment: the jobs of that
+    chunk keep what they learned so far (their rows report the env steps they did; schedules stay
+    where they were) and chunks not yet begun are left out of the result. With ``algo="bc"``
     each job is only the behaviour cloning (run in the compiled init, whose time then counts as
     compile time); its metrics are the BC curves and its row holds ``final_bc_test_loss`` and
     ``bc_test_r2`` (mean over action dimensions) instead of returns.
@@ -225,6 +229,8 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
         raise ConfigError("TrainConfig.eval_every is invalid for a sweep: best-on-eval is for "
                           "train() runs (keep_params=True returns each job's final params); set "
                           "eval_every=0")
+    if time_limit_s is not None and not time_limit_s >= 0:
+        raise ValueError(f"time_limit_s must be a number of seconds >= 0 or None, got {time_limit_s!r}")
     if chunk_size is not None and chunk_size < 0:
         raise ValueError(f"chunk_size must be a positive integer or None, got {chunk_size!r}")
     mesh = _mesh(devices)
@@ -238,6 +244,10 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
     per_job_metrics: list[dict | None] = [None] * len(jobs)
     per_job_params: list[dict | None] = [None] * len(jobs)
     compile_s, run_s, run_steps = 0.0, 0.0, 0
+
+    def out_of_time() -> bool:
+        return time_limit_s is not None and time.perf_counter() - t_start > time_limit_s
+
     for g, idx in enumerate(groups.values()):
         size = chunk_size or len(idx)
         first = jobs[idx[0]][1]
@@ -248,6 +258,8 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
         warm = _put(load_warm_start(program), mesh, PartitionSpec())   # shared by all jobs
         compiled: dict[int, list] = {}   # padded chunk size -> [init, segment, shared, treedef]
         for start in range(0, len(idx), size):
+            if out_of_time() and any(m is not None for m in per_job_metrics):
+                break       # (the first chunk always runs, at least one segment)
             chunk = idx[start:start + size]
             padded = -(-len(chunk) // n_dev) * n_dev
             keys, hps = _place(_stack_jobs([jobs[i][1] for i in chunk], padded), mesh)
@@ -289,6 +301,11 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
                           f"{len(idx)}:", end=" ", file=sys.stderr, flush=True)
                     printer.update({"env_steps": int(m["env_steps"][0, -1]),
                                     "steps_per_second": steps / dt, **_progress(m)})
+                if out_of_time() and s + 1 < c0.num_segments:
+                    print(f"[walkerjax] sweep: time limit of {time_limit_s:.0f} s reached after "
+                          f"segment {s + 1} of {c0.num_segments}; stopping here", file=sys.stderr,
+                          flush=True)
+                    break
             full = {k: np.concatenate([h[k] for h in history], axis=1) for k in history[0]}
             state = _merge(treedef, shared, per_job, common)   # params are all per-job leaves
             _store(chunk, full, _to_host(program.params(state)) if keep_params else None,

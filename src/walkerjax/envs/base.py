@@ -147,12 +147,15 @@ class MjxEnv(Env):
     device), or ``"mujoco"`` (native C MuJoCo on ``mujoco_threads`` CPU threads, 0: all; for
     subclasses that set ``supports_native``).
 
-    ``derived_fields``: the MJX data fields beyond the state (qpos, qvel, act, time, ctrl) that
-    the env reads from ``pipeline_state``; the native backend computes only those.
+    ``derived_fields``: the MJX data fields beyond the state (qpos, qvel, act, time, ctrl, mocap
+    poses) that the env reads from ``pipeline_state``; the native backend computes only those.
+    ``native_model_fields``: the model fields an env changes per env and step through
+    ``physics_step(model=...)``; the native backend passes exactly those on.
     """
 
     derived_fields: tuple[str, ...] = ()
-    supports_native = False   # envs that change the model per step (model=...) do not, yet
+    supports_native = False
+    native_model_fields: tuple[str, ...] = ()   # model fields changed per step (model=...)
 
     def __init__(self, mj_model: mujoco.MjModel, n_substeps: int, backend: str = "jax",
                  naconmax_per_env: int | None = None, njmax: int | None = None,
@@ -180,7 +183,8 @@ class MjxEnv(Env):
         self.native = None
         if backend == "mujoco":
             self.native = NativePhysics(mj_model, self.mjx_model, self.n_substeps,
-                                        self.derived_fields, mujoco_threads)
+                                        self.derived_fields, mujoco_threads,
+                                        self.native_model_fields)
         if backend == "warp":
             # Warp's printf on solver-iteration overflow is noise for our deliberately few iterations.
             self.mjx_model = self.mjx_model.tree_replace({"opt._impl.warn_overflow": 0})
@@ -212,14 +216,13 @@ class MjxEnv(Env):
 
         ``on_substep(data, carry) -> carry`` is evaluated after every physics step (e.g. to track
         an event-driven controller's state). ``model`` replaces the env's MJX model for this step
-        (per-env, per-step model values such as motor torque caps; not on the native backend).
+        (per-env, per-step model values such as motor torque caps; on the native backend only
+        its ``native_model_fields`` may differ from the env's model).
         Native backend: one batched host callback for all substeps (see
         :mod:`walkerjax.envs.native`); ``on_substep`` then runs over the recorded substeps.
         """
         if self.native is not None:
-            if model is not None:
-                raise NotImplementedError("backend='mujoco' does not take per-step models yet")
-            return self.native.step(data, ctrl, on_substep, carry)
+            return self.native.step(data, ctrl, on_substep, carry, model)
         model = self.mjx_model if model is None else model
         data = data.replace(ctrl=ctrl)
 

@@ -55,6 +55,10 @@ from walkerjax.envs.base import MjxEnv, State
 from walkerjax.experts import bipedal_heuristic as heur
 
 SCALE = bt.SCALE
+# C MuJoCo's exact Newton line search (backend="mujoco") stops short of the step MJX's takes on
+# the rotors' 1e4 armature with 8 iterations (a clutch at its cap slips ~1 rad/s instead of
+# holding); from 20 it reaches MJX's answer, and it exits early at its tolerance anyway.
+NATIVE_LS_ITERATIONS = 50
 FPS = 50
 MOTORS_TORQUE = 80.0
 SPEED_HIP, SPEED_KNEE = 4.0, 6.0
@@ -217,9 +221,12 @@ class BipedalWalker(MjxEnv):
     observation_size = 24
     action_size = 4
     metric_names = ("x_position", "forward_velocity", "fell", "finished", "unstable")
+    supports_native = True
+    native_model_fields = ("dof_frictionloss", "tendon_range")   # step_model's motor caps, limits
 
     def __init__(self, hardcore: bool = False, substeps: int = 4, iterations: int = 4,
-                 ls_iterations: int = 8, backend: str = "jax", warp_worlds: int = 1024):
+                 ls_iterations: int = 8, backend: str = "jax", warp_worlds: int = 1024,
+                 mujoco_threads: int = 0):
         if not isinstance(hardcore, (bool, np.bool_)):
             raise ValueError(f"hardcore must be True or False, got {hardcore!r}")
         if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or not 1 <= substeps <= 40:
@@ -227,10 +234,13 @@ class BipedalWalker(MjxEnv):
         if iterations < 1 or ls_iterations < 1:
             raise ValueError("iterations and ls_iterations must be >= 1")
         timestep = 1.0 / FPS / substeps
+        if backend == "mujoco":   # C MuJoCo's line search (see NATIVE_LS_ITERATIONS)
+            ls_iterations = max(ls_iterations, NATIVE_LS_ITERATIONS)
         model = mujoco.MjModel.from_xml_string(mjcf(timestep, iterations, ls_iterations))
         n_pairs = model.npair
         super().__init__(model, n_substeps=int(substeps), backend=backend,
-                         naconmax_per_env=n_pairs, njmax=4 * n_pairs + 8, warp_worlds=warp_worlds)
+                         naconmax_per_env=n_pairs, njmax=4 * n_pairs + 8, warp_worlds=warp_worlds,
+                         mujoco_threads=mujoco_threads)
         self.hardcore = bool(hardcore)
         self.n_corners = sum(len(c) for c, _ in _FEATURES)
         self.n_edges = sum(len(e) for _, e in _FEATURES)
