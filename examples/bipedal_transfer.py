@@ -79,11 +79,16 @@ def run(args, log=print) -> dict:
     scratch = normal.replace(env="bipedal_walker_hardcore", total_steps=args.hardcore_steps)
     transfer = recipe("bipedal_walker_hardcore.yaml", args.hardcore_steps)
     rows = []
+    sources = [Path(p) for p in args.transfer_from] or [out / f"normal_seed{s}" for s in args.seeds]
     deadline = None if args.time_limit is None else time.perf_counter() + args.time_limit
+    left = [("normal" in args.phases) + ("scratch" in args.phases)
+            + ("transfer" in args.phases) * len(sources)]   # sweeps still to run
 
-    def budget():   # a phase's training time: what is left, less a reserve for its evaluation
-        return None if deadline is None else max(0.0, deadline - time.perf_counter()
-                                                 - args.eval_reserve)
+    def budget():   # a sweep's training time: an equal share of what is left, less its evaluation
+        left[0] -= 1
+        if deadline is None:
+            return None
+        return max(0.0, (deadline - time.perf_counter()) / (left[0] + 1) - args.eval_reserve)
 
     if "normal" in args.phases:
         grid = {**args.normal_grid, "seed": args.seeds}
@@ -94,7 +99,6 @@ def run(args, log=print) -> dict:
         rows += phase("hardcore_scratch", scratch, {"seed": args.seeds}, args.eval_episodes, log,
                       budget())
     if "transfer" in args.phases:
-        sources = [Path(p) for p in args.transfer_from] or [out / f"normal_seed{s}" for s in args.seeds]
         missing = [str(src) for src in sources if not (src / "params").exists()]
         if missing:
             raise SystemExit(f"the transfer phase needs the normal runs {', '.join(missing)}: "
@@ -157,10 +161,11 @@ def main():
     p.add_argument("--transfer-clips", type=float, nargs="+", default=[0.3, 0.4])
     p.add_argument("--eval-episodes", type=int, default=100)
     p.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
-                   help="wall-clock budget for all phases: each phase's sweep stops after the "
-                        "segment that passes it, less --eval-reserve, and is evaluated as it is")
+                   help="wall-clock budget for all phases: each sweep gets an equal share of "
+                        "what is left, less --eval-reserve, stops after the segment that passes "
+                        "it and is evaluated as it is")
     p.add_argument("--eval-reserve", type=float, default=60.0, metavar="SECONDS",
-                   help="time kept back from --time-limit for each phase's evaluation")
+                   help="time kept back from --time-limit for each sweep's evaluation")
     p.add_argument("--phases", nargs="+", choices=PHASES, default=list(PHASES),
                    help="which phases to run (transfer reads --out/normal_seed<S>/ of an earlier "
                         "normal phase)")

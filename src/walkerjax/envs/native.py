@@ -35,8 +35,8 @@ program is traced (the native physics would not see it).
 
 Blow-ups: a simulation whose step MuJoCo flags as unstable (a bad position, velocity or
 acceleration warning, after which C MuJoCo silently resets that simulation to the model's
-reference pose) comes back as NaN,
-so the env's own non-finite check sees it, as it sees an MJX blow-up.
+reference pose) comes back as NaN, so the env's own non-finite check (or the auto-reset
+wrapper's) sees it as it sees an MJX blow-up.
 
 Per-substep hooks (``on_substep``, e.g. the passive walker's FSM expert, which must see every
 physics step's foot heights): the host then records ``qpos``, ``qvel`` (``act``) and the derived
