@@ -363,3 +363,30 @@ def test_bipedal_native_refusals_and_blow_ups(bipedal):
     assert float(out.metrics["unstable"]) == 1.0 and float(out.done) == 1.0
     assert float(out.reward) == -100.0
     assert np.all(np.isfinite(np.asarray(out.pipeline_state.qpos)))
+
+
+# --- backend="auto" ----------------------------------------------------------------------------------------
+def test_auto_backend_picks_native_mujoco_on_a_cpu(tmp_path):
+    import json
+
+    from walkerjax.envs import resolve_backend
+    assert jax.default_backend() == "cpu"
+    for name in ("passive_walker", "go1", "bipedal_walker", "bipedal_walker_hardcore"):
+        assert resolve_backend(name) == "mujoco", name
+        assert resolve_backend(name, "jax") == "jax"
+    assert make_env("go1", backend="auto").unwrapped.backend == "mujoco"
+    # options only MJX can run (a model changed per episode) keep it on MJX-JAX
+    assert resolve_backend("passive_walker", ramp_jitter=0.1) == "jax"
+    assert make_env("passive_walker", backend="auto", friction_jitter=0.2).unwrapped.backend == "jax"
+    # the config keeps "auto"; the run records what it resolved to
+    cfg = wj.TrainConfig(env="passive_walker", backend="auto", total_steps=128, num_envs=4,
+                         rollout_length=8, epochs=1, minibatches=2, segments=1,
+                         episode_seconds=0.1, out_dir=str(tmp_path), checkpoint=False)
+    res = wj.train(cfg, progress=False)
+    assert res.config.backend == "auto"
+    assert json.loads((tmp_path / "config.json").read_text())["backend"] == "auto"
+    assert json.loads((tmp_path / "run_info.json").read_text())["physics_backend"] == "mujoco"
+    assert np.all(np.isfinite(res.metrics["rollout_reward"]))
+    from walkerjax.config import ConfigError
+    with pytest.raises(ConfigError, match="backend='fastest' is invalid.*'auto'"):
+        wj.TrainConfig(env="passive_walker", backend="fastest").validate()

@@ -30,6 +30,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from walkerjax.config import NUMERIC_FIELDS, ConfigError, HParams, TrainConfig
 from walkerjax.config_io import from_dict
+from walkerjax.envs import resolve_backend
 from walkerjax.reporting import ProgressPrinter, run_info, write_json
 from walkerjax.train import load_warm_start
 from walkerjax.training import Program
@@ -375,7 +376,10 @@ def save(result: SweepResult, out: Path, grid: Mapping[str, Sequence[Any]]) -> N
     meta = {"rows": result.rows, "compile_seconds": result.compile_seconds,
             "wall_seconds": result.wall_seconds, "steps_per_second": result.steps_per_second,
             "programs": result.programs, "grid": {k: list(v) for k, v in grid.items()},
-            "base_config": result.configs[0].to_dict(), "run_info": run_info()}
+            "base_config": result.configs[0].to_dict(),
+            "run_info": dict(run_info(), physics_backend=resolve_backend(
+                result.configs[0].env, result.configs[0].backend,
+                **dict(result.configs[0].env_overrides)))}
     write_json(out / "sweep.json", meta, default=str)
     plot(result.rows, grid, out / "sweep.png",
          metric="final_return" if "final_return" in keys else "bc_test_r2")

@@ -124,7 +124,7 @@ def _train(program: Program, tracker: loggers.Logger, t_start: float, *, progres
     key = jax.random.PRNGKey(c.seed)
     start = load_warm_start(program)
     out = Path(c.out_dir) if c.out_dir else None
-    info_at_start = run_info()
+    info_at_start = dict(run_info(), physics_backend=program.backend)
     if out:
         save_run(c, None, out)
         write_json(out / "run_info.json", info_at_start)

@@ -30,7 +30,7 @@ from walkerjax.algos.base import Algorithm, schedule
 from walkerjax.algos.gae import gae
 from walkerjax.algos.ppo import PPOBatch
 from walkerjax.config import HParams, TrainConfig
-from walkerjax.envs import make_env
+from walkerjax.envs import make_env, resolve_backend
 from walkerjax.networks import GaussianPolicy, ValueNet
 
 
@@ -66,9 +66,11 @@ class Program:
         self.config = config.validate()
         c = self.config
         overrides = dict(c.env_overrides)
-        if c.backend == "warp":
+        self.backend = resolve_backend(c.env, c.backend, **overrides)   # "auto" resolved here
+        if self.backend == "warp":
             overrides.setdefault("warp_worlds", warp_worlds or c.num_envs)
-        self.env = make_env(c.env, backend=c.backend, episode_seconds=c.episode_seconds, **overrides)
+        self.env = make_env(c.env, backend=self.backend, episode_seconds=c.episode_seconds,
+                            **overrides)
         self.has_expert = self.env.unwrapped.expert_action is not None
         self.clones = c.bc_init or c.algo == "bc"       # behaviour cloning in init
         if self.clones and not self.has_expert:

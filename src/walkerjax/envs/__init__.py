@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import importlib.util
 import inspect
 import re
 from typing import Any, Callable
+
+import jax
 
 from walkerjax.envs.base import BACKENDS, STEPPING_MEMBERS, Env, MjxEnv, State, check_protocol
 from walkerjax.envs.foreign import BRAX_EPISODE_STEPS, ForeignEnv, adapt, is_foreign
@@ -64,6 +67,26 @@ def has_expert(name: str) -> bool:
     return callable(getattr(_REGISTRY[name][0], "expert_action", None))
 
 
+def resolve_backend(name: str, backend: str = "auto", **options) -> str:
+    """The physics backend ``backend="auto"`` stands for with env ``name`` and its ``options``
+    (any other value is returned as it is): MuJoCo Warp where JAX runs on a GPU and
+    ``mujoco_warp`` is installed; on a machine without an accelerator native C MuJoCo
+    (``"mujoco"``, faster there for every built-in env: README "Native MuJoCo on CPU") when the
+    env supports it with these options; else MJX's JAX implementation. Envs with their own
+    physics (Brax, Playground) get ``"jax"``."""
+    if backend != "auto":
+        return backend
+    ctor, _, defaults = _REGISTRY.get(name, (None, None, {}))
+    if ctor is None or "backend" not in inspect.signature(ctor).parameters:
+        return "jax"
+    if jax.default_backend() == "gpu":
+        found = all(importlib.util.find_spec(m) is not None for m in ("warp", "mujoco_warp"))
+        return "warp" if found else "jax"
+    options = {**defaults, **options}
+    blocked = any(options.get(k) for k in getattr(ctor, "mjx_only_options", ()))
+    return "mujoco" if getattr(ctor, "supports_native", False) and not blocked else "jax"
+
+
 def make_env(name: str, *, episode_seconds: float | None = None, auto_reset: bool = True,
              **overrides) -> Env:
     """Builds env ``name`` with its keyword ``overrides``, an episode limit and auto-reset.
@@ -78,6 +101,9 @@ def make_env(name: str, *, episode_seconds: float | None = None, auto_reset: boo
                          "only in the process that registered them)")
     ctor, default_seconds, defaults = _REGISTRY[name]
     allowed = set(inspect.signature(ctor).parameters)
+    if "backend" in overrides:
+        overrides["backend"] = resolve_backend(
+            name, overrides["backend"], **{k: v for k, v in overrides.items() if k != "backend"})
     if "backend" in overrides and "backend" not in allowed:
         backend = overrides.pop("backend")
         if backend != "jax":
@@ -122,6 +148,6 @@ def _register_builtin() -> None:
 
 _register_builtin()
 
-__all__ = ["BACKENDS", "Env", "MjxEnv", "State", "Wrapper", "EpisodeWrapper", "AutoResetWrapper",
+__all__ = ["BACKENDS", "resolve_backend", "Env", "MjxEnv", "State", "Wrapper", "EpisodeWrapper", "AutoResetWrapper",
            "VmapWrapper", "ForeignEnv", "adapt", "make_env", "brax_env", "register",
            "register_object", "is_env_object", "available", "has_expert"]

@@ -156,6 +156,7 @@ class MjxEnv(Env):
     derived_fields: tuple[str, ...] = ()
     supports_native = False
     native_model_fields: tuple[str, ...] = ()   # model fields changed per step (model=...)
+    mjx_only_options: tuple[str, ...] = ()      # options that, when set, rule out "mujoco"
 
     def __init__(self, mj_model: mujoco.MjModel, n_substeps: int, backend: str = "jax",
                  naconmax_per_env: int | None = None, njmax: int | None = None,

@@ -83,6 +83,7 @@ class PassiveWalker(MjxEnv):
 
     derived_fields = ("xpos",)   # foot heights, for the FSM expert and the evaluation
     supports_native = True
+    mjx_only_options = ("ramp_jitter", "friction_jitter", "torso_mass_jitter")   # per-episode models
 
     def __init__(self, ctrl_hz: int = 200, reward_scale: float = 1.0, alive_bonus: float = 0.0,
                  ramp_angle: float = 0.2, reset_noise: float = 0.02, min_torso_height: float = 0.9,
