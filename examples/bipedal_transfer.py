@@ -50,7 +50,8 @@ def phase(name: str, config, grid: dict, eval_episodes: int, log,
                      "env_steps": np.asarray(metrics["env_steps"]).tolist(),
                      "episode_return": np.asarray(metrics["episode_return"]).tolist(),
                      "config": cfg, "params": params})
-        log(f"{name} {dict((k, row[k]) for k in grid)} after {row['env_steps']:,} steps: return {summary['mean_return']:.1f} "
+        log(f"{name} {dict((k, row[k]) for k in grid)} after {row['env_steps']:,} steps: "
+            f"return {summary['mean_return']:.1f} "
             f"+- {summary['std_return']:.1f}, finish {summary['finish_rate']:.2f}, "
             f"falls {summary['fall_rate']:.2f}")
     log(f"{name}: {wall:.0f} s wall (compile {result.compile_seconds:.0f} s), "

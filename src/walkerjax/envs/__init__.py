@@ -148,6 +148,6 @@ def _register_builtin() -> None:
 
 _register_builtin()
 
-__all__ = ["BACKENDS", "resolve_backend", "Env", "MjxEnv", "State", "Wrapper", "EpisodeWrapper", "AutoResetWrapper",
-           "VmapWrapper", "ForeignEnv", "adapt", "make_env", "brax_env", "register",
+__all__ = ["BACKENDS", "resolve_backend", "Env", "MjxEnv", "State", "Wrapper", "EpisodeWrapper",
+           "AutoResetWrapper", "VmapWrapper", "ForeignEnv", "adapt", "make_env", "brax_env", "register",
            "register_object", "is_env_object", "available", "has_expert"]
