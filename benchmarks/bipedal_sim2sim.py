@@ -6,7 +6,8 @@ RUN_DIR is a ``walkerjax train`` run directory (or a ``normal_seed<S>/`` of
 ``examples/bipedal_transfer.py``; ``--checkpoint``: its latest training checkpoint) of
 ``bipedal_walker`` or ``bipedal_walker_hardcore``. Its
 deterministic policy (observation normaliser included) acts on Gymnasium's observations for
-``--episodes`` episodes (reset seeds 0..N-1) and, side by side, on walkerjax's fresh courses.
+``--episodes`` episodes (reset seeds 0..N-1) and, side by side, on walkerjax's fresh courses
+(with the physics backend the run trained on).
 Prints the table and writes ``bipedal_sim2sim.json``: mean +- std of the return, finish and
 fall fractions in both engines. A policy that scores alike in both learned no artefact of the
 MuJoCo re-creation.
@@ -42,12 +43,13 @@ def main():
         act = lambda o: np.asarray(step(np.asarray(o, np.float32)), np.float64)   # noqa: E731
         box2d = episode_returns(MODES[mode], args.episodes, lambda: act, Path(run_dir).name)
         summary, _ = evaluation.evaluate(env_name, program.policy_fn(params), episodes=args.episodes,
-                                         seed=1, episode_seconds=program.config.episode_seconds)
+                                         seed=1, episode_seconds=program.config.episode_seconds,
+                                         env_overrides={"backend": program.backend})
         ours = {"episodes": args.episodes, "return_mean": summary["mean_return"],
                 "return_std": summary["std_return"], "finish_fraction": summary["finish_rate"],
-                "fall_fraction": summary["fall_rate"]}
+                "fall_fraction": summary["fall_rate"], "backend": program.backend}
         results[str(run_dir)] = {"env": env_name, "box2d": box2d, "walkerjax": ours}
-        for who, d in (("walkerjax (MJX)", ours), ("Gymnasium (Box2D)", box2d)):
+        for who, d in ((f"walkerjax ({program.backend})", ours), ("Gymnasium (Box2D)", box2d)):
             rows.append([Path(run_dir).name, mode, who, f"{d['return_mean']:.1f} ± {d['return_std']:.1f}",
                          f"{d['finish_fraction']:.2f}", f"{d['fall_fraction']:.2f}"])
     table(f"walkerjax-trained policies in both engines, {args.episodes} episodes each",
