@@ -82,14 +82,15 @@ def run(args, log=print) -> dict:
     rows = []
     sources = [Path(p) for p in args.transfer_from] or [out / f"normal_seed{s}" for s in args.seeds]
     deadline = None if args.time_limit is None else time.perf_counter() + args.time_limit
-    left = [("normal" in args.phases) + ("scratch" in args.phases)
-            + ("transfer" in args.phases) * len(sources)]   # sweeps still to run
+    left = (("normal" in args.phases) + ("scratch" in args.phases)
+            + ("transfer" in args.phases) * len(sources))   # sweeps still to run
 
     def budget():   # a sweep's training time: an equal share of what is left, less its evaluation
-        left[0] -= 1
-        if deadline is None:
-            return None
-        return max(0.0, (deadline - time.perf_counter()) / (left[0] + 1) - args.eval_reserve)
+        nonlocal left
+        share = None if deadline is None else max(
+            0.0, (deadline - time.perf_counter()) / left - args.eval_reserve)
+        left -= 1
+        return share
 
     if "normal" in args.phases:
         grid = {**args.normal_grid, "seed": args.seeds}

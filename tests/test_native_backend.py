@@ -230,6 +230,7 @@ def test_sweep_and_run_info_record_threads(tmp_path):
     r0, r1 = (m["rollout_reward"] for m in res.metrics)
     assert np.all(np.isfinite(r0)) and not np.allclose(r0, r1)    # seeds differ
     assert [row["env_steps"] for row in res.rows] == [512, 512]
+    assert res.physics_backends == ("mujoco",)
     info = run_info()
     assert 2 in info["mujoco_threads"] and info["cpu_count"] >= 1
     assert isinstance(info["cpu"], str)

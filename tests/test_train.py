@@ -205,7 +205,7 @@ def test_static_axis_gives_one_program_per_static_config(sweep_saves):
     # XLA compiled one init and one segment program per static config (2), though 4 chunks of 2
     # jobs ran: each group's second chunk reused its programs
     assert compiles["jit(init)"] == compiles["jit(run_segment)"] == 2, compiles
-    assert sweep_result.programs == 2
+    assert sweep_result.programs == 2 and sweep_result.physics_backends == ("jax",)
     assert len({c.static_key() for c in sweep_result.configs}) == 2
     for row, cfg in zip(sweep_result.rows, sweep_result.configs):
         assert cfg.policy_hidden == row["policy_hidden"]

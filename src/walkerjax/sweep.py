@@ -30,7 +30,6 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from walkerjax.config import NUMERIC_FIELDS, ConfigError, HParams, TrainConfig
 from walkerjax.config_io import from_dict
-from walkerjax.envs import resolve_backend
 from walkerjax.reporting import ProgressPrinter, run_info, write_json
 from walkerjax.train import load_warm_start
 from walkerjax.training import Program
@@ -52,6 +51,7 @@ class SweepResult:
     steps_per_second: float         # env steps per second over all jobs, compile excluded
     programs: int                   # distinct compiled training programs
     params: list[dict] | None = None  # per job final params (``keep_params=True``)
+    physics_backends: tuple[str, ...] = ()   # what the programs ran on ("auto" resolved)
 
 
 def expand_grid(config: TrainConfig, grid: Mapping[str, Sequence[Any]]) -> list[tuple[dict, TrainConfig]]:
@@ -245,6 +245,7 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
     per_job_metrics: list[dict | None] = [None] * len(jobs)
     per_job_params: list[dict | None] = [None] * len(jobs)
     compile_s, run_s, run_steps = 0.0, 0.0, 0
+    backends: set[str] = set()
 
     def out_of_time() -> bool:
         return time_limit_s is not None and time.perf_counter() - t_start > time_limit_s
@@ -255,6 +256,7 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
         # MuJoCo Warp's shared buffers hold every world of a device's jobs
         worlds = -(-min(size, len(idx)) // n_dev) * first.num_envs
         program = Program(first, warp_worlds=worlds)
+        backends.add(program.backend)
         init_fn = _init_program(program, mesh)
         warm = _put(load_warm_start(program), mesh, PartitionSpec())   # shared by all jobs
         compiled: dict[int, list] = {}   # padded chunk size -> [init, segment, shared, treedef]
@@ -314,10 +316,10 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
             if out_dir and lead and any(m is None for m in per_job_metrics):
                 # the jobs finished so far, so a failure later in the sweep keeps them
                 save(_result(jobs, per_job_metrics, per_job_params, keep_params, compile_s,
-                             t_start, run_steps, run_s, len(groups)), Path(out_dir), grid)
+                             t_start, run_steps, run_s, len(groups), backends), Path(out_dir), grid)
 
     result = _result(jobs, per_job_metrics, per_job_params, keep_params, compile_s, t_start,
-                     run_steps, run_s, len(groups))
+                     run_steps, run_s, len(groups), backends)
     if out_dir and lead:
         save(result, Path(out_dir), grid)
     return result
@@ -332,7 +334,7 @@ def _store(chunk, metrics, params, per_job_metrics, per_job_params) -> None:
 
 
 def _result(jobs, per_job_metrics, per_job_params, keep_params, compile_s, t_start, run_steps,
-            run_s, programs) -> SweepResult:
+            run_s, programs, backends) -> SweepResult:
     """The SweepResult of the jobs with metrics (all of them once the sweep is done)."""
     done = [i for i, m in enumerate(per_job_metrics) if m is not None]
     rows = []
@@ -349,7 +351,8 @@ def _result(jobs, per_job_metrics, per_job_params, keep_params, compile_s, t_sta
     return SweepResult(rows, [per_job_metrics[i] for i in done], [jobs[i][1] for i in done],
                        compile_s, time.perf_counter() - t_start,
                        run_steps / run_s if run_s else float("nan"), programs,
-                       [per_job_params[i] for i in done] if keep_params else None)
+                       [per_job_params[i] for i in done] if keep_params else None,
+                       tuple(sorted(backends)))
 
 
 def _progress(m: dict, max_jobs: int = 16) -> dict:
@@ -377,9 +380,7 @@ def save(result: SweepResult, out: Path, grid: Mapping[str, Sequence[Any]]) -> N
             "wall_seconds": result.wall_seconds, "steps_per_second": result.steps_per_second,
             "programs": result.programs, "grid": {k: list(v) for k, v in grid.items()},
             "base_config": result.configs[0].to_dict(),
-            "run_info": dict(run_info(), physics_backend=resolve_backend(
-                result.configs[0].env, result.configs[0].backend,
-                **dict(result.configs[0].env_overrides)))}
+            "run_info": dict(run_info(), physics_backend=", ".join(result.physics_backends))}
     write_json(out / "sweep.json", meta, default=str)
     plot(result.rows, grid, out / "sweep.png",
          metric="final_return" if "final_return" in keys else "bc_test_r2")
