@@ -23,6 +23,7 @@ import numpy as np
 from common import compile_and_time, table, write
 
 import walkerjax as wj
+from walkerjax.envs import step_batch
 from walkerjax.envs.passive_walker import load_model
 
 
@@ -37,7 +38,7 @@ def mjx_rate(env_name: str, batch: int, steps: int, backend: str, iterations: in
     def run(keys):
         s = jax.vmap(env.reset)(keys)
         def body(s, _):
-            return jax.vmap(env.step)(s, expert(s)), None
+            return step_batch(env, s, expert(s)), None
         s, _ = jax.lax.scan(body, s, None, length=steps)
         return s.obs
 

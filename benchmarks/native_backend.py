@@ -34,6 +34,7 @@ import numpy as np
 from common import compile_and_time, table, write
 
 import walkerjax as wj
+from walkerjax.envs import step_batch
 from walkerjax.envs.native import available_cpus, cpu_name
 
 
@@ -44,7 +45,7 @@ def loop_program(env, steps: int, record_ctrl: bool = False):
         s = jax.vmap(env.reset)(keys)
 
         def body(s, _):
-            s = jax.vmap(env.step)(s, expert(s))
+            s = step_batch(env, s, expert(s))
             return s, (s.pipeline_state.ctrl if record_ctrl else None)
 
         s1, ctrl = jax.lax.scan(body, s, None, length=steps)

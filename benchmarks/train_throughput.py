@@ -22,6 +22,7 @@ from common import compile_and_time, table, write
 
 import walkerjax as wj
 from walkerjax.config_io import apply_overrides, load_config
+from walkerjax.envs import step_batch
 
 
 def physics_only(cfg: wj.TrainConfig, num_envs: int, steps: int) -> float:
@@ -30,7 +31,7 @@ def physics_only(cfg: wj.TrainConfig, num_envs: int, steps: int) -> float:
 
     def run(keys):
         s = jax.vmap(env.reset)(keys)
-        s, _ = jax.lax.scan(lambda s, _: (jax.vmap(env.step)(s, expert(s)), None), s, None,
+        s, _ = jax.lax.scan(lambda s, _: (step_batch(env, s, expert(s)), None), s, None,
                             length=steps)
         return s.obs
 

@@ -5,10 +5,13 @@ breaks it is refused with a message naming what is wrong."""
 from __future__ import annotations
 
 import jax
+import jax.numpy as jnp
+import numpy as np
 import pytest
 
-from walkerjax.envs import available, has_expert, make_env
+from walkerjax.envs import AutoResetWrapper, Wrapper, available, has_expert, make_env, step_batch
 from walkerjax.envs.base import CAPABILITIES, Env, State, check_protocol
+from walkerjax.envs.wrappers import JOB_AXIS
 
 
 @pytest.mark.parametrize("name", available())
@@ -68,3 +71,58 @@ def test_an_object_that_is_not_an_env_is_refused():
     with pytest.raises(TypeError, match="env Duck does not implement walkerjax.envs.base.Env: "
                                         "missing step, observation_size, action_size, dt"):
         check_protocol(Duck())
+
+
+class _CountingResets(Wrapper):
+    """Counts (on the host) every env reset the compiled program executes."""
+
+    def __init__(self, env, counter):
+        super().__init__(env)
+        self.counter = counter
+
+    def reset(self, key):
+        jax.debug.callback(lambda: self.counter.append(1))
+        return self.env.reset(key)
+
+
+@pytest.mark.parametrize("jobs", [0, 2])
+def test_step_batch_equals_vmapped_step_and_resets_only_when_an_episode_ends(jobs):
+    """``jobs`` > 0: that many jobs vmapped over the sweep's job axis, as walkerjax.sweep runs
+    them; the resets are built when an env of any job ends, and only then."""
+    counter = []
+    env = AutoResetWrapper(_CountingResets(make_env("passive_walker", auto_reset=False,
+                                                    episode_seconds=0.05), counter))
+    n = 4
+    vmapped, batched = jax.vmap(env.step), env.step_batch
+    reset = jax.vmap(env.reset)
+    expert = jax.vmap(env.unwrapped.expert_action)
+    # Staggered step counters: the 10-step episodes end at different control steps.
+    start = jnp.array([0, 3, 3, 7], jnp.int32)
+    keys = jax.random.split(jax.random.PRNGKey(0), n)
+    if jobs:
+        vmapped = jax.vmap(vmapped)
+        batched = jax.vmap(batched, axis_name=JOB_AXIS)
+        reset, expert = jax.vmap(reset), jax.vmap(expert)
+        start = jnp.stack([start, start + 1])
+        keys = jnp.stack([keys, jax.random.split(jax.random.PRNGKey(1), n)])
+    states = jax.jit(reset)(keys)
+    states = states.replace(info=dict(states.info, steps=start))
+    vmapped, batched, expert = jax.jit(vmapped), jax.jit(batched), jax.jit(expert)
+    a = b = states
+    ended_steps = 0
+    for _ in range(12):
+        act = expert(a)
+        a = vmapped(a, act)
+        counter.clear()
+        b = batched(b, act)
+        jax.effects_barrier()
+        ended = int(np.sum(np.asarray(b.done) > 0))
+        ended_steps += ended > 0
+        # The fresh episodes are built only at a step where one ended.
+        assert bool(counter) == bool(ended)
+        # Equal up to rounding: the reset is compiled once inside the condition, once inline.
+        for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
+            np.testing.assert_allclose(x, y, rtol=1e-6, atol=1e-6)
+    assert 0 < ended_steps < 12          # both branches ran: steps with and without an ending
+    if not jobs:
+        assert step_batch(env, a, act).obs.shape == a.obs.shape

@@ -12,6 +12,7 @@ import jax
 import jax.numpy as jnp
 
 from walkerjax import normalization
+from walkerjax.envs.wrappers import step_batch
 
 
 class Transition(NamedTuple):
@@ -53,7 +54,7 @@ def rollout(program, ts):
         logp = jax.vmap(lambda d, r: d.log_prob(r))(dist, raw)
         action = jax.vmap(lambda d, r: d.postprocess(r))(dist, raw)
         expert_action = expert(env_state) if expert is not None else jnp.zeros_like(action)
-        nxt = jax.vmap(env.step)(env_state, action)
+        nxt = step_batch(env, env_state, action)
         trunc = nxt.info["truncation"]
         tr = Transition(
             obs=obs, raw_obs=env_state.obs, raw_action=raw, log_prob=logp,
@@ -95,7 +96,7 @@ def collect_expert(program, key, num_steps: int):
 
     def body(s, _):
         a = expert(s)
-        return jax.vmap(env.step)(s, a), (s.obs, a)
+        return step_batch(env, s, a), (s.obs, a)
 
     _, (obs, act) = jax.lax.scan(body, state, None, length=length)
     obs = obs.reshape(-1, obs.shape[-1])[:num_steps]

@@ -30,6 +30,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from walkerjax.config import NUMERIC_FIELDS, ConfigError, HParams, TrainConfig
 from walkerjax.config_io import from_dict
+from walkerjax.envs.wrappers import JOB_AXIS
 from walkerjax.reporting import ProgressPrinter, run_info, write_json
 from walkerjax.train import load_warm_start
 from walkerjax.training import Program
@@ -172,7 +173,7 @@ def _segment_program(program: Program, mesh: Mesh, treedef, shared: list[bool]):
         state, metrics = program.run_segment(_merge(treedef, shared, per_job, common), hps)
         return (*_split(state, shared), metrics)
 
-    seg = jax.vmap(run_segment, in_axes=(0, None, 0), out_axes=(0, None, 0))
+    seg = jax.vmap(run_segment, in_axes=(0, None, 0), out_axes=(0, None, 0), axis_name=JOB_AXIS)
     if mesh.devices.size > 1:
         spec = PartitionSpec(AXIS)
         # check_vma=False: the per-device program is the unchanged single-device training program

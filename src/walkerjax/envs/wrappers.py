@@ -14,6 +14,11 @@ from walkerjax.envs.base import Env
 EPISODE_STATS = ("return", "length", "distance")
 _TRANSITION_INFO = ("episode", "completed", "rng", "terminal_obs", "truncation", "nonfinite")
 
+# The vmap axis walkerjax.sweep maps its jobs over. AutoResetWrapper.step_batch asks "did any env
+# end?" across it when it is bound: a condition that differs between jobs is batched, and JAX then
+# computes both branches, the resets included, at every step.
+JOB_AXIS = "sweep_jobs"
+
 # MuJoCo's divergence bound (mjMAXVAL): native MuJoCo resets a simulation whose qpos, qvel or qacc
 # leaves [-1e10, 1e10]; walkerjax treats a state or reward past it, or NaN, the same way.
 MAX_VALUE = 1e10
@@ -124,18 +129,43 @@ class AutoResetWrapper(Wrapper):
         return state.replace(info=info)
 
     def step(self, state, action):
+        state = self._advance(state, action)
+        return self._finish(state, self._fresh(state))
+
+    def step_batch(self, states, actions):
+        """``jax.vmap(self.step)`` over a leading env axis, with the same result, that builds the
+        fresh episodes only at steps where some env ended (``lax.cond``). A reset can cost as
+        much as the physics (BipedalWalker draws a course and casts its lidar), and on the CPU
+        most control steps end no episode. Under a further ``vmap`` (sweep jobs) the condition
+        is batched and JAX would compute both branches; under ``walkerjax.sweep`` (its vmap axis
+        ``JOB_AXIS``) the condition is taken over all jobs' envs instead."""
+        states = jax.vmap(self._advance)(states, actions)
+        # With no env done, _finish picks nothing from ``fresh``: the states stand in for it.
+        fresh = jax.lax.cond(_any_over_jobs(jnp.any(states.done > 0)), jax.vmap(self._fresh),
+                             lambda s: s, states)
+        return jax.vmap(self._finish)(states, fresh)
+
+    def _advance(self, state, action):
+        """The wrapped env's step, a diverged one marked (``info["nonfinite"]``) and ended."""
         state = self.env.step(state, action)
         bad = diverged(state)
-        state = state.replace(reward=jnp.where(bad, 0.0, state.reward),
-                              done=jnp.where(bad, 1.0, state.done))
+        return state.replace(reward=jnp.where(bad, 0.0, state.reward),
+                             done=jnp.where(bad, 1.0, state.done),
+                             info=dict(state.info, nonfinite=bad.astype(jnp.float32)))
+
+    def _fresh(self, state):
+        """The next episode's first state, from the env's own key."""
+        key, sub = jax.random.split(state.info["rng"])
+        return self._with_stats(self.env.reset(sub), key)
+
+    def _finish(self, state, fresh):
+        """Episode statistics updated, and ``fresh`` in place of the envs that ended."""
+        bad = state.info["nonfinite"] > 0
         ep = state.info["episode"]
         ret = ep["return"] + state.reward
         length = ep["length"] + 1.0
         distance = state.metrics["x_position"] - ep["x0"]
         completed = {"return": ret, "length": length, "distance": distance}
-
-        key, sub = jax.random.split(state.info["rng"])
-        fresh = self._with_stats(self.env.reset(sub), key)
         done = state.done > 0
 
         def pick(a, b):
@@ -151,7 +181,7 @@ class AutoResetWrapper(Wrapper):
         carried = {k: v for k, v in state.info.items() if k not in _TRANSITION_INFO}
         info = dict(jax.tree.map(pick, {k: fresh.info[k] for k in carried}, carried),
                     truncation=jnp.where(bad, 0.0, state.info.get("truncation", jnp.zeros(()))),
-                    rng=key,
+                    rng=jax.random.split(state.info["rng"])[0],
                     terminal_obs=jnp.where(bad, fresh.obs, state.obs),
                     episode={"return": pick(0.0, ret), "length": pick(0.0, length),
                              "x0": pick(fresh.info["episode"]["x0"], ep["x0"])},
@@ -161,6 +191,22 @@ class AutoResetWrapper(Wrapper):
                              metrics=jax.tree.map(pick, fresh.metrics, state.metrics), info=info)
 
 
+def _any_over_jobs(flag: jax.Array) -> jax.Array:
+    """``flag`` or-ed over the sweep's job axis where that vmap axis is bound, else ``flag``."""
+    try:
+        return jax.lax.pmax(flag.astype(jnp.int32), JOB_AXIS) > 0
+    except NameError:                 # not inside walkerjax.sweep's vmap
+        return flag
+
+
+def step_batch(env: Env, states, actions):
+    """One step of a batch of envs: :meth:`AutoResetWrapper.step_batch` for an auto-reset env (not
+    one wrapped further: an outer wrapper's step must run), else ``jax.vmap(env.step)``."""
+    if isinstance(env, AutoResetWrapper):
+        return env.step_batch(states, actions)
+    return jax.vmap(env.step)(states, actions)
+
+
 class VmapWrapper(Wrapper):
     """Batches ``reset``/``step`` over a leading env axis: ``reset(keys)`` takes one key per env."""
 
@@ -168,4 +214,4 @@ class VmapWrapper(Wrapper):
         return jax.vmap(self.env.reset)(keys)
 
     def step(self, state, action):
-        return jax.vmap(self.env.step)(state, action)
+        return step_batch(self.env, state, action)
