@@ -13,7 +13,8 @@ finish. Writes ``transfer_<phases>.json`` (every job's evaluation), ``curves_<ph
 ``.png`` and a run directory per normal seed (``normal_seed<S>/``, usable as ``init_from``).
 ``--phases`` runs a subset (``transfer`` reads the ``normal_seed<S>/`` an earlier call wrote);
 ``--set key=value`` changes a field in every phase's recipe, ``--normal-grid key=v1,v2`` adds
-axes to the normal phase, ``--transfer-from`` names the normal runs to warm-start from.
+axes to the normal phase, ``--transfer-from`` names the normal runs to warm-start from (each
+with every ``--seeds``).
 """
 
 from __future__ import annotations
@@ -44,8 +45,10 @@ def phase(name: str, config, grid: dict, eval_episodes: int, log,
     rows = []
     for row, cfg, params, metrics in zip(result.rows, result.configs, result.params,
                                          result.metrics):
-        summary, _ = evaluate(cfg.env, Program(cfg).policy_fn(params), episodes=eval_episodes,
-                              seed=10_000 + cfg.seed)
+        program = Program(cfg)    # evaluated on the physics it trained on
+        summary, _ = evaluate(cfg.env, program.policy_fn(params), episodes=eval_episodes,
+                              seed=10_000 + cfg.seed,
+                              env_overrides={**dict(cfg.env_overrides), "backend": program.backend})
         rows.append({"phase": name, **{k: row[k] for k in grid}, "eval": summary,
                      "env_steps": np.asarray(metrics["env_steps"]).tolist(),
                      "episode_return": np.asarray(metrics["episode_return"]).tolist(),
@@ -108,9 +111,11 @@ def run(args, log=print) -> dict:
         for src in sources:
             seed = json.loads((src / "config.json").read_text())["seed"]
             warm = transfer.replace(init_from=str(src), seed=seed)
-            rows += phase(f"hardcore_transfer_from_{src.name}", warm,
-                          {"learning_rate": args.transfer_lrs, "clip_eps": args.transfer_clips},
-                          args.eval_episodes, log, budget())
+            grid = {"learning_rate": args.transfer_lrs, "clip_eps": args.transfer_clips}
+            if args.transfer_from:        # named sources: each is warm-started with every seed
+                grid["seed"] = args.seeds
+            rows += phase(f"hardcore_transfer_from_{src.name}", warm, grid, args.eval_episodes,
+                          log, budget())
     tag = "_".join(p for p in PHASES if p in args.phases)
     report = [{k: v for k, v in r.items() if k not in ("config", "params", "env_steps",
                                                         "episode_return")} for r in rows]
@@ -175,7 +180,8 @@ def main():
                    help="more grid axes for the normal phase (its run dirs are then named "
                         "normal_<key><value>..._seed<S>)")
     p.add_argument("--transfer-from", nargs="+", default=[], metavar="RUN_DIR",
-                   help="normal runs to warm-start from (default: --out/normal_seed<S>/)")
+                   help="normal runs to warm-start from, each with every --seeds (default: "
+                        "--out/normal_seed<S>/, each with its own seed)")
     p.add_argument("--set", dest="overrides", nargs="+", default=[], metavar="KEY=VALUE",
                    help="TrainConfig fields for every phase, on top of the YAML recipes")
     args = p.parse_args()
