@@ -1,6 +1,11 @@
 """The normal -> hardcore warm start on the BipedalWalker envs (CPU smoke test of the transfer path
 that examples/bipedal_transfer.py runs at scale): a sweep job's params become a run directory,
-and a hardcore run started from it begins exactly at those params with its own hyperparameters."""
+and a hardcore run started from it begins exactly at those params with its own hyperparameters.
+
+Both runs step native C MuJoCo (``backend="mujoco"``, what CPU runs of examples/bipedal_transfer.py
+set): the test takes about half the time it takes on MJX (most of it compiling), and the warm
+start under test (the policy and the normaliser statistics carried over) is the same on every
+physics backend."""
 
 import jax
 import numpy as np
@@ -10,7 +15,7 @@ from walkerjax.train import load_run, save_run
 
 SMALL = dict(num_envs=8, rollout_length=16, total_steps=128, segments=1, epochs=1, minibatches=2,
              policy_hidden=(16, 16), value_hidden=(16, 16), checkpoint=False,
-             normalize_reward=True)
+             normalize_reward=True, backend="mujoco")
 
 
 def test_hardcore_warm_starts_from_a_normal_sweep_job(tmp_path):

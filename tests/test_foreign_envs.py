@@ -131,9 +131,10 @@ def test_train_learns_playground_cartpole(cartpole):
 
 def test_train_learns_brax_inverted_pendulum():
     """walkerjax PPO on Brax's inverted pendulum (MJX backend; episodes end when it falls): the
-    return grows several-fold in 40 k steps (6.5 -> 242 when measured, seed 0)."""
+    return grows several-fold in 20 k steps (6.5 -> 252 for seed 0 and 7 -> 158 for seed 1 when
+    measured; the compile, not the steps, is most of this test's time)."""
     env = brax_envs.get_environment("inverted_pendulum", backend="mjx")
-    cfg = wj.TrainConfig(env=env, total_steps=40_000, num_envs=32, rollout_length=32, segments=2)
+    cfg = wj.TrainConfig(env=env, total_steps=20_000, num_envs=32, rollout_length=32, segments=2)
     assert cfg.env == "inverted_pendulum"
     ret = np.asarray(wj.train(cfg, progress=False).metrics["episode_return"])
     ret = ret[np.isfinite(ret)]

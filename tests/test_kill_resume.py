@@ -1,6 +1,8 @@
-"""Crash safety: a training run SIGKILLed 20 times at random points of its training loop (many of
-them in the middle of a checkpoint save) and resumed each time ends exactly where the same run
-without interruptions ends: the same per-iteration metrics and the same final parameters.
+"""Crash safety: a training run SIGKILLed 8 times in its training loop and resumed each time ends
+exactly where the same run without interruptions ends: the same per-iteration metrics and the same
+final parameters. Every other kill comes at a random point (0-0.25 s after training has begun);
+the others come as soon as a checkpoint save is seen in progress, so that interrupted saves are
+tested on every run, not only when the random points happen to fall in one.
 
 The run is tiny (128 segments of one 16-step iteration, a checkpoint after each) so that it spends
 most of its time saving; each resume starts a fresh ``walkerjax train --resume`` process, whose
@@ -29,7 +31,7 @@ from watched import STALL_S, run_watched
 from walkerjax import checkpoint as ckpt
 from walkerjax.train import load_run
 
-KILLS = 20
+KILLS = 8
 SETTINGS = ["num_envs=4", "rollout_length=4", "total_steps=2048", "segments=128", "epochs=1",
             "minibatches=1", "policy_hidden=[8]", "value_hidden=[8]", "episode_seconds=0.5",
             "keep_checkpoints=2", "seed=3"]
@@ -56,12 +58,17 @@ def _saves(run: Path) -> set[str]:
     return {p.name for p in d.iterdir() if p.is_dir()} if d.is_dir() else set()
 
 
+def _saving(run: Path) -> bool:
+    """Whether a save is in progress (or was cut off): a checkpoint directory not yet complete."""
+    return any(not ckpt.complete(run / "checkpoints" / n) for n in _saves(run))
+
+
 def _metrics(run: Path) -> list[dict]:
     with open(run / "metrics.csv") as f:
         return list(csv.DictReader(f))
 
 
-def test_twenty_kills_and_resumes_end_as_the_uninterrupted_run(tmp_path, monkeypatch):
+def test_eight_kills_and_resumes_end_as_the_uninterrupted_run(tmp_path, monkeypatch):
     from walkerjax import envs
     monkeypatch.setattr(envs, "_REGISTRY", dict(envs._REGISTRY))
     runpy.run_path(str(EXAMPLE))             # the sled here too, for load_run below
@@ -82,17 +89,25 @@ def test_twenty_kills_and_resumes_end_as_the_uninterrupted_run(tmp_path, monkeyp
                 proc.kill()
                 raise AssertionError(f"no checkpoint {STALL_S:.0f} s after a restart: hung")
             time.sleep(0.005)
-        time.sleep(rng.uniform(0.0, 0.25))
+        if kills % 2:                                           # as soon as a save is seen
+            while not _saving(run) and proc.poll() is None:
+                if time.monotonic() - started > STALL_S:
+                    proc.kill()
+                    raise AssertionError(f"no save in progress {STALL_S:.0f} s after a restart")
+                time.sleep(0.001)
+        else:                                                   # at a random point
+            time.sleep(rng.uniform(0.0, 0.25))
         if proc.poll() is not None:
             break                                               # it finished first
         proc.send_signal(signal.SIGKILL)
         proc.wait()
         kills += 1
-        during_save += any(not ckpt.complete(run / "checkpoints" / n) for n in _saves(run))
+        during_save += _saving(run)
     assert kills == KILLS, f"the run finished after {kills} kills; give it more segments"
 
     last = run_watched(_command(run, "--resume"), env=_env())
     assert last.returncode == 0 and not last.stalled, last.report()
+    print(f"{during_save} of {KILLS} kills interrupted a save")
     assert during_save >= 3, f"only {during_save} of {KILLS} kills interrupted a save"
 
     assert _metrics(run) == _metrics(ref)                       # every iteration, bit for bit

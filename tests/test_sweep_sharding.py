@@ -5,6 +5,12 @@ The multi-device part runs in a subprocess with ``XLA_FLAGS=--xla_force_host_pla
 per segment and compilation; a hang is a stretch without any (``tests/watched.py``), which fails
 the test with the child's Python stacks, however long the whole run takes on a loaded machine.
 
+The env is the one-joint sled of ``examples/custom_env.py`` (registered in the child with
+``runpy.run_path`` before the sweeps): it traces and compiles in a fraction of the passive walker's
+time, and what is tested, the sweep's job axis placed on and gathered from the devices, is the
+same for every env. Its 0.5 s episodes (10 control steps) end several times in each job's 32
+steps, so the final return, distance and length compared below are real episodes' figures.
+
 The networks are 16 wide on purpose: with jaxlib 0.10.2, emulated CPU devices running batched
 LAPACK calls (orthogonal init's QR) big enough to be split over XLA:CPU's thread pool can
 deadlock that pool on a machine with few cores (see docs/multi_gpu.md, "CPU caveat").
@@ -34,7 +40,9 @@ SCRIPT = textwrap.dedent(r'''
     import jax
     jax.config.update("jax_compilation_cache_dir", os.environ["WJ_CACHE"])
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
+    import runpy
     import numpy as np
+    runpy.run_path(os.environ["WJ_EXAMPLE"])         # registers the sled env
     from walkerjax import TrainConfig
     import importlib
     sw = importlib.import_module("walkerjax.sweep")   # the module (walkerjax.sweep is the function)
@@ -48,9 +56,9 @@ SCRIPT = textwrap.dedent(r'''
         return out
     sw._place = recording_place
 
-    cfg = TrainConfig(env="passive_walker", total_steps=256, num_envs=8, rollout_length=8,
+    cfg = TrainConfig(env="sled", total_steps=256, num_envs=8, rollout_length=8,
                       segments=2, policy_hidden=(16, 16), value_hidden=(16, 16),
-                      episode_seconds=0.05, epochs=2, minibatches=2)
+                      episode_seconds=0.5, epochs=2, minibatches=2)
     # 8 jobs, two per device unchunked; chunks of 5 and 3 are each padded to 8 jobs, so both
     # sharded runs share one compiled program (8 jobs on 4 devices), the single run has its own
     grid = {"seed": [0, 1, 2, 3], "learning_rate": [1e-3, 3e-4]}
@@ -76,7 +84,8 @@ def sharded_runs():
                         f" --xla_force_host_platform_device_count={N_DEVICES}").strip()
     env["JAX_PLATFORMS"] = "cpu"
     env["PYTHONPATH"] = os.pathsep.join([str(REPO / "src")] + [p for p in [env.get("PYTHONPATH")] if p])
-    env.update(WJ_CACHE=str(REPO / ".jax_cache"), WJ_NDEV=str(N_DEVICES))
+    env.update(WJ_CACHE=str(REPO / ".jax_cache"), WJ_NDEV=str(N_DEVICES),
+               WJ_EXAMPLE=str(REPO / "examples" / "custom_env.py"))
     (REPO / ".jax_cache").mkdir(exist_ok=True)
     proc = run_watched([sys.executable, "-X", "faulthandler", "-c", SCRIPT], env=env, cwd=REPO)
     line = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]
