@@ -11,7 +11,8 @@ import jax
 
 from walkerjax.envs.base import BACKENDS, STEPPING_MEMBERS, Env, MjxEnv, State, check_protocol
 from walkerjax.envs.foreign import BRAX_EPISODE_STEPS, ForeignEnv, adapt, is_foreign
-from walkerjax.envs.wrappers import AutoResetWrapper, EpisodeWrapper, VmapWrapper, Wrapper, step_batch
+from walkerjax.envs.wrappers import (AutoResetWrapper, EpisodeWrapper, VmapWrapper, Wrapper,
+                                     step_batch)
 
 # name -> (constructor, default episode length in seconds or None, default constructor options)
 _REGISTRY: dict[str, tuple[Callable[..., Any], float | None, dict]] = {}
@@ -150,5 +151,4 @@ _register_builtin()
 
 __all__ = ["BACKENDS", "resolve_backend", "Env", "MjxEnv", "State", "Wrapper", "EpisodeWrapper",
            "AutoResetWrapper", "VmapWrapper", "step_batch", "ForeignEnv", "adapt", "make_env",
-           "brax_env", "register",
-           "register_object", "is_env_object", "available", "has_expert"]
+           "brax_env", "register", "register_object", "is_env_object", "available", "has_expert"]
