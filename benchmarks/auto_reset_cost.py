@@ -6,7 +6,8 @@ that a noisy machine shifts both alike; medians and their ratio.
     python benchmarks/auto_reset_cost.py --envs bipedal_walker passive_walker --backend mujoco
 
 Actions are uniform random (episodes end often, as early in training) or the env's expert
-(``--policies``). Writes auto_reset_cost.json.
+(``--policies``). The condition is on for every env here (``lazy_reset=True``); by default only
+envs that declare ``costly_reset`` (BipedalWalker) get it. Writes auto_reset_cost.json.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import jax
 from common import table, write
 
 import walkerjax as wj
-from walkerjax.envs import step_batch
+from walkerjax.envs import AutoResetWrapper, step_batch
 
 
 def program(env, batched: bool, policy: str, n: int, steps: int):
@@ -46,7 +47,10 @@ def main():
     args = p.parse_args()
     rows = []
     for name in args.envs:
-        env = wj.make_env(name, backend=args.backend)
+        # lazy_reset forced on: step_batch's condition whether or not the env declares
+        # costly_reset (the passive walker does not)
+        env = AutoResetWrapper(wj.make_env(name, backend=args.backend, auto_reset=False),
+                               lazy_reset=True)
         keys = jax.random.split(jax.random.PRNGKey(0), args.num_envs)
         for policy in args.policies:
             progs = {b: program(env, b, policy, args.num_envs, args.steps) for b in (False, True)}

@@ -91,7 +91,8 @@ def test_step_batch_equals_vmapped_step_and_resets_only_when_an_episode_ends(job
     them; the resets are built when an env of any job ends, and only then."""
     counter = []
     env = AutoResetWrapper(_CountingResets(make_env("passive_walker", auto_reset=False,
-                                                    episode_seconds=0.05), counter))
+                                                    episode_seconds=0.05), counter),
+                           lazy_reset=True)
     n = 4
     vmapped, batched = jax.vmap(env.step), env.step_batch
     reset = jax.vmap(env.reset)
@@ -126,3 +127,9 @@ def test_step_batch_equals_vmapped_step_and_resets_only_when_an_episode_ends(job
     assert 0 < ended_steps < 12          # both branches ran: steps with and without an ending
     if not jobs:
         assert step_batch(env, a, act).obs.shape == a.obs.shape
+
+
+def test_lazy_reset_follows_the_envs_costly_reset():
+    assert make_env("bipedal_walker").lazy_reset and make_env("bipedal_walker_hardcore").lazy_reset
+    assert not make_env("passive_walker").lazy_reset and not make_env("go1").lazy_reset
+    assert AutoResetWrapper(make_env("passive_walker", auto_reset=False), lazy_reset=True).lazy_reset

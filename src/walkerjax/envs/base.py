@@ -68,6 +68,9 @@ class Env:
     foot_contact: Callable[[Any], jax.Array] | None = None
     foot_contact_height: float | None = None
     state_foot_contact: Callable[[State], jax.Array] | None = None
+    # True where reset costs about as much as a step: the auto-reset wrapper then builds fresh
+    # episodes only at steps where one ended (AutoResetWrapper.step_batch), at some compile time.
+    costly_reset: bool = False
 
     def reset(self, key: jax.Array) -> State:
         raise NotImplementedError

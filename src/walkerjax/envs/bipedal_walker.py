@@ -223,6 +223,7 @@ class BipedalWalker(MjxEnv):
     metric_names = ("x_position", "forward_velocity", "fell", "finished", "unstable")
     supports_native = True
     native_model_fields = ("dof_frictionloss", "tendon_range")   # step_model's motor caps, limits
+    costly_reset = True          # a course, the reset kinematics and the lidar per fresh episode
 
     def __init__(self, hardcore: bool = False, substeps: int = 4, iterations: int = 4,
                  ls_iterations: int = 8, backend: str = "jax", warp_worlds: int = 1024,

@@ -116,6 +116,13 @@ class AutoResetWrapper(Wrapper):
     ``completed`` (its statistics are 0 there), so nothing non-finite leaves the wrapper.
     """
 
+    def __init__(self, env: Env, lazy_reset: bool | None = None):
+        """``lazy_reset``: whether :meth:`step_batch` builds fresh episodes only at steps where
+        one ended; default the raw env's ``costly_reset``."""
+        super().__init__(env)
+        self.lazy_reset = (bool(getattr(env.unwrapped, "costly_reset", False))
+                           if lazy_reset is None else bool(lazy_reset))
+
     def reset(self, key):
         key, sub = jax.random.split(key)
         state = self.env.reset(sub)
@@ -138,7 +145,11 @@ class AutoResetWrapper(Wrapper):
         much as the physics (BipedalWalker draws a course and casts its lidar), and on the CPU
         most control steps end no episode. Under a further ``vmap`` (sweep jobs) the condition
         is batched and JAX would compute both branches; under ``walkerjax.sweep`` (its vmap axis
-        ``JOB_AXIS``) the condition is taken over all jobs' envs instead."""
+        ``JOB_AXIS``) the condition is taken over all jobs' envs instead. Without ``lazy_reset``
+        it is ``jax.vmap(self.step)``: the condition costs compile time (about 15 % of an MJX
+        training program on the CPU), which a cheap reset does not pay back."""
+        if not self.lazy_reset:
+            return jax.vmap(self.step)(states, actions)
         states = jax.vmap(self._advance)(states, actions)
         # With no env done, _finish picks nothing from ``fresh``: the states stand in for it.
         fresh = jax.lax.cond(_any_over_jobs(jnp.any(states.done > 0)), jax.vmap(self._fresh),
