@@ -57,7 +57,8 @@ class Wrapper(Env):
 
     @property
     def unwrapped(self):
-        return self.env.unwrapped
+        # A duck-typed env without ``unwrapped`` (e.g. a bare reset/step object) is its own raw env.
+        return getattr(self.env, "unwrapped", self.env)
 
     def __getattr__(self, name):
         if name == "env":
@@ -120,7 +121,7 @@ class AutoResetWrapper(Wrapper):
         """``lazy_reset``: whether :meth:`step_batch` builds fresh episodes only at steps where
         one ended; default the raw env's ``costly_reset``."""
         super().__init__(env)
-        self.lazy_reset = (bool(getattr(env.unwrapped, "costly_reset", False))
+        self.lazy_reset = (bool(getattr(self.unwrapped, "costly_reset", False))
                            if lazy_reset is None else bool(lazy_reset))
 
     def reset(self, key):
