@@ -23,7 +23,6 @@ import numpy as np
 from common import table, write
 from gymnasium_bipedal_reference import MODES, episode_returns
 
-from walkerjax import evaluation
 from walkerjax.train import load_checkpoint, load_run
 
 
@@ -42,9 +41,7 @@ def main():
         step = jax.jit(lambda o: program.act(params["policy"], params["obs_stats"], o))
         act = lambda o: np.asarray(step(np.asarray(o, np.float32)), np.float64)   # noqa: E731
         box2d = episode_returns(MODES[mode], args.episodes, lambda: act, Path(run_dir).name)
-        summary, _ = evaluation.evaluate(env_name, program.policy_fn(params), episodes=args.episodes,
-                                         seed=1, episode_seconds=program.config.episode_seconds,
-                                         env_overrides={"backend": program.backend})
+        summary, _ = program.evaluate([params], [1], args.episodes)[0]
         ours = {"episodes": args.episodes, "return_mean": summary["mean_return"],
                 "return_std": summary["std_return"], "finish_fraction": summary["finish_rate"],
                 "fall_fraction": summary["fall_rate"], "backend": program.backend}

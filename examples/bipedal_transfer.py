@@ -28,9 +28,7 @@ import numpy as np
 
 import walkerjax as wj
 from walkerjax.config_io import apply_overrides, load_config, parse_axis
-from walkerjax.evaluation import evaluate
 from walkerjax.train import save_run
-from walkerjax.training import Program
 
 EXAMPLES = Path(__file__).resolve().parent
 
@@ -42,13 +40,13 @@ def phase(name: str, config, grid: dict, eval_episodes: int, log,
     t = time.perf_counter()
     result = wj.sweep(config, grid, keep_params=True, progress=True, time_limit_s=time_limit_s)
     wall = time.perf_counter() - t
+    t_eval = time.perf_counter()    # all jobs side by side, each on the physics it trained on
+    summaries = result.evaluate([10_000 + cfg.seed for cfg in result.configs], eval_episodes)
+    log(f"{name}: evaluated {len(summaries)} jobs x {eval_episodes} episodes in "
+        f"{time.perf_counter() - t_eval:.0f} s")
     rows = []
-    for row, cfg, params, metrics in zip(result.rows, result.configs, result.params,
-                                         result.metrics):
-        program = Program(cfg)    # evaluated on the physics it trained on
-        summary, _ = evaluate(cfg.env, program.policy_fn(params), episodes=eval_episodes,
-                              seed=10_000 + cfg.seed,
-                              env_overrides={**dict(cfg.env_overrides), "backend": program.backend})
+    for row, cfg, params, metrics, summary in zip(result.rows, result.configs, result.params,
+                                                  result.metrics, summaries):
         rows.append({"phase": name, **{k: row[k] for k in grid}, "eval": summary,
                      "env_steps": np.asarray(metrics["env_steps"]).tolist(),
                      "episode_return": np.asarray(metrics["episode_return"]).tolist(),

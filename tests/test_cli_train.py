@@ -22,12 +22,12 @@ from walkerjax.config import TrainConfig
 from walkerjax.config_io import from_dict
 
 # Keep in sync with TINY in tests/test_train.py.
-TINY = dict(env="passive_walker", algo="ppo", total_steps=1024, num_envs=8, rollout_length=8,
-            epochs=2, minibatches=2, segments=2, policy_hidden=(16, 16), value_hidden=(16, 16),
-            episode_seconds=1.0, env_overrides={"ctrl_hz": 50}, lr_schedule="cosine",
+TINY = dict(env="passive_walker", backend="mujoco", algo="ppo", total_steps=1024, num_envs=8,
+            rollout_length=8, epochs=2, minibatches=2, segments=2, policy_hidden=(16, 16),
+            value_hidden=(16, 16), episode_seconds=1.0, env_overrides={"ctrl_hz": 50}, lr_schedule="cosine",
             beta0=0.5, beta_decay=0.5, bc_steps=2048, bc_epochs=3, bc_batch_size=64,
             bc_learning_rate=1e-2)
-SET = ["algo=ppo", "total_steps=1024", "num_envs=8", "rollout_length=8", "epochs=2",
+SET = ["backend=mujoco", "algo=ppo", "total_steps=1024", "num_envs=8", "rollout_length=8", "epochs=2",
        "minibatches=2", "segments=2", "policy_hidden=(16, 16)", "value_hidden=[16,16]",
        "episode_seconds=1", "env.ctrl_hz=50", "lr_schedule=cosine", "beta0=0.5", "beta_decay=0.5",
        "bc_steps=2048", "bc_epochs=3", "bc_batch_size=64", "bc_learning_rate=1e-2"]
@@ -288,12 +288,14 @@ def test_best_on_eval_keeps_the_best_policy_across_a_resume(tmp_path, capsys):
     assert [e["env_steps"] for e in evals["evals"]] == [0, 512, 1024]
     best = int(np.argmax([e["mean_return"] for e in evals["evals"]]))
     assert evals["best"] == evals["evals"][best]
-    # independent re-evaluation: the final params score like the last evaluation, the best params
-    # like the best one, and the final report evaluated the best params
+    # independent re-evaluation (on the physics the run trained on): the final params score like
+    # the last evaluation, the best params like the best one, and the final report evaluated the
+    # best params
     for name, row in (("params", evals["evals"][-1]), ("best_params", evals["best"])):
         program, params = load_run(run, name)
         summary, _ = evaluate("passive_walker", program.policy_fn(params), episodes=2,
-                              seed=EVAL_SEED, env_overrides={"ctrl_hz": 50}, episode_seconds=1.0)
+                              seed=EVAL_SEED, env_overrides={"ctrl_hz": 50, "backend": "mujoco"},
+                              episode_seconds=1.0)
         assert math.isclose(summary["mean_return"], row["mean_return"], rel_tol=1e-6), name
     report = json.loads((run / "eval.json").read_text())
     assert report["params"] == "best_params" and report["best_segment"] == best

@@ -47,3 +47,34 @@ def test_make_env_refuses_an_env_that_breaks_the_protocol(doc_run):
     envs.register("no_size", NoSize, episode_seconds=1.0)
     with pytest.raises(TypeError, match="env NoSize: observation_size must be a positive int"):
         envs.make_env("no_size")
+
+
+def test_sweep_result_evaluates_each_job_as_it_would_alone(doc_run):
+    """SweepResult.evaluate groups jobs by static configuration (here two architectures) and
+    gives every job the summary a separate evaluation of its params gives."""
+    import jax
+    import equinox as eqx
+
+    from walkerjax import normalization
+    from walkerjax.sweep import SweepResult
+    from walkerjax.training import Program
+
+    base = doc_run["wj"].TrainConfig(env="sled", num_envs=4, total_steps=64, rollout_length=16)
+    configs = [base.replace(seed=0), base.replace(arch="small", seed=1), base.replace(seed=2)]
+    params = []
+    for i, cfg in enumerate(configs):
+        policy, value = Program(cfg)._make_networks(jax.random.PRNGKey(i))
+        params.append({"policy": eqx.filter(policy, eqx.is_array),
+                       "value": eqx.filter(value, eqx.is_array),
+                       "obs_stats": normalization.init(1), "reward_stats": normalization.init(1)})
+    result = SweepResult(rows=[], metrics=[], configs=configs, compile_seconds=0.0,
+                         wall_seconds=0.0, steps_per_second=0.0, programs=2, params=params)
+    seeds = [7, 8, 9]
+    got = result.evaluate(seeds, episodes=3)
+    for cfg, p, seed, summary in zip(configs, params, seeds, got):
+        alone, _ = evaluation.evaluate("sled", Program(cfg).policy_fn(p), episodes=3, seed=seed,
+                                       env_overrides={"backend": "jax"})
+        assert summary == alone
+    assert got[0]["mean_distance"] != got[2]["mean_distance"]    # own weights, own seed
+    with pytest.raises(ValueError, match="one reset seed per job"):
+        result.evaluate(seeds[:2])

@@ -11,7 +11,7 @@ import pytest
 
 from walkerjax.envs import AutoResetWrapper, Wrapper, available, has_expert, make_env, step_batch
 from walkerjax.envs.base import CAPABILITIES, Env, State, check_protocol
-from walkerjax.envs.wrappers import JOB_AXIS
+from walkerjax.envs.wrappers import JOB_AXIS, EpisodeWrapper
 
 
 @pytest.mark.parametrize("name", available())
@@ -85,34 +85,48 @@ class _CountingResets(Wrapper):
         return self.env.reset(key)
 
 
+class _Drift(Env):
+    """A pure-JAX env (compiles at once): x drifts by the action; the reset draws x from the key."""
+    dt, observation_size, action_size = 0.1, 1, 1
+    metric_names = ("x_position",)
+
+    def reset(self, key):
+        x = jax.random.normal(key, ())
+        return State(pipeline_state=x, obs=x[None], reward=jnp.zeros(()), done=jnp.zeros(()),
+                     metrics={"x_position": x})
+
+    def step(self, state, action):
+        x = state.pipeline_state + self.dt * action[0]
+        return state.replace(pipeline_state=x, obs=x[None], reward=x, metrics={"x_position": x})
+
+
 @pytest.mark.parametrize("jobs", [0, 2])
 def test_step_batch_equals_vmapped_step_and_resets_only_when_an_episode_ends(jobs):
     """``jobs`` > 0: that many jobs vmapped over the sweep's job axis, as walkerjax.sweep runs
     them; the resets are built when an env of any job ends, and only then."""
     counter = []
-    env = AutoResetWrapper(_CountingResets(make_env("passive_walker", auto_reset=False,
-                                                    episode_seconds=0.05), counter),
-                           lazy_reset=True)
+    env = AutoResetWrapper(EpisodeWrapper(_CountingResets(_Drift(), counter), 10), lazy_reset=True)
     n = 4
     vmapped, batched = jax.vmap(env.step), env.step_batch
     reset = jax.vmap(env.reset)
-    expert = jax.vmap(env.unwrapped.expert_action)
     # Staggered step counters: the 10-step episodes end at different control steps.
     start = jnp.array([0, 3, 3, 7], jnp.int32)
     keys = jax.random.split(jax.random.PRNGKey(0), n)
+    shape = (n, 1)
     if jobs:
         vmapped = jax.vmap(vmapped)
         batched = jax.vmap(batched, axis_name=JOB_AXIS)
-        reset, expert = jax.vmap(reset), jax.vmap(expert)
+        reset = jax.vmap(reset)
         start = jnp.stack([start, start + 1])
         keys = jnp.stack([keys, jax.random.split(jax.random.PRNGKey(1), n)])
+        shape = (jobs, n, 1)
     states = jax.jit(reset)(keys)
     states = states.replace(info=dict(states.info, steps=start))
-    vmapped, batched, expert = jax.jit(vmapped), jax.jit(batched), jax.jit(expert)
+    vmapped, batched = jax.jit(vmapped), jax.jit(batched)
     a = b = states
     ended_steps = 0
-    for _ in range(12):
-        act = expert(a)
+    for t in range(12):
+        act = jax.random.uniform(jax.random.PRNGKey(100 + t), shape, minval=-1.0, maxval=1.0)
         a = vmapped(a, act)
         counter.clear()
         b = batched(b, act)

@@ -185,6 +185,33 @@ def test_pytree_policy_reuses_compiled_program():
     np.testing.assert_allclose(t2["alive"].sum(0), 3)
 
 
+def test_rollout_jobs_equals_one_rollout_per_policy_and_shares_a_program():
+    import equinox as eqx
+
+    class Gain(eqx.Module):
+        k: jax.Array
+
+        def __call__(self, state):
+            return self.k * state.info["speed"][None]
+
+    env = EpisodeWrapper(_Toy(), episode_length=6)
+    policies = [Gain(jnp.asarray(0.5)), lambda s: jnp.full((1,), 0.75), Gain(jnp.asarray(1.5))]
+    keys = [jax.random.key(s) for s in (3, 4, 5)]
+    n_programs = len(evaluation._PROGRAMS)
+    together = evaluation.rollout_jobs(env, policies, keys, num_envs=16, num_steps=6)
+    assert len(evaluation._PROGRAMS) == n_programs + 2    # the two Gains: one program
+    for pol, key, traj in zip(policies, keys, together):
+        alone = evaluation.rollout(env, pol, key, num_envs=16, num_steps=6)
+        assert alone.keys() == traj.keys()
+        for k in alone:
+            np.testing.assert_array_equal(traj[k], alone[k], err_msg=k)
+    # each policy kept its own weights and reset key: different gains, different speed draws
+    assert not np.array_equal(together[0]["x_position"], together[2]["x_position"])
+    assert not np.array_equal(together[0]["action"][0] / 0.5, together[2]["action"][0] / 1.5)
+    with pytest.raises(ValueError, match="one reset key per policy"):
+        evaluation.rollout_jobs(env, policies, keys[:2], 4, 6)
+
+
 def test_moving_mean_matches_a_loop_and_skips_nan():
     from walkerjax.reporting import moving_mean
     rng = np.random.default_rng(0)

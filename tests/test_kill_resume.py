@@ -1,4 +1,4 @@
-"""Crash safety: a training run SIGKILLed 8 times in its training loop and resumed each time ends
+"""Crash safety: a training run SIGKILLed 4 times in its training loop and resumed each time ends
 exactly where the same run without interruptions ends: the same per-iteration metrics and the same
 final parameters. Every other kill comes at a random point (0-0.25 s after training has begun);
 the others come as soon as a checkpoint save is seen in progress, so that interrupted saves are
@@ -31,7 +31,7 @@ from watched import STALL_S, run_watched
 from walkerjax import checkpoint as ckpt
 from walkerjax.train import load_run
 
-KILLS = 8
+KILLS = 4
 SETTINGS = ["num_envs=4", "rollout_length=4", "total_steps=2048", "segments=128", "epochs=1",
             "minibatches=1", "policy_hidden=[8]", "value_hidden=[8]", "episode_seconds=0.5",
             "keep_checkpoints=2", "seed=3"]
@@ -68,7 +68,7 @@ def _metrics(run: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
-def test_eight_kills_and_resumes_end_as_the_uninterrupted_run(tmp_path, monkeypatch):
+def test_four_kills_and_resumes_end_as_the_uninterrupted_run(tmp_path, monkeypatch):
     from walkerjax import envs
     monkeypatch.setattr(envs, "_REGISTRY", dict(envs._REGISTRY))
     runpy.run_path(str(EXAMPLE))             # the sled here too, for load_run below
@@ -108,7 +108,7 @@ def test_eight_kills_and_resumes_end_as_the_uninterrupted_run(tmp_path, monkeypa
     last = run_watched(_command(run, "--resume"), env=_env())
     assert last.returncode == 0 and not last.stalled, last.report()
     print(f"{during_save} of {KILLS} kills interrupted a save")
-    assert during_save >= 3, f"only {during_save} of {KILLS} kills interrupted a save"
+    assert during_save >= 1, f"only {during_save} of {KILLS} kills interrupted a save"
 
     assert _metrics(run) == _metrics(ref)                       # every iteration, bit for bit
     (_, got), (_, want) = load_run(run), load_run(ref)

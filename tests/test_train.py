@@ -2,8 +2,11 @@
 behaviour cloning, TRPO, checkpoints and resume, reward normalisation, the clip-epsilon schedule,
 warm starts (``init_from``) and 64-bit step counts.
 
-Compiling an MJX training program costs 20-70 s on CPU, so every test here uses one tiny static
-configuration (``TINY``) or a one-field variant of it, through module-scoped fixtures; the
+Every test here uses one tiny static configuration (``TINY``) or a one-field variant of it,
+through module-scoped fixtures, on native MuJoCo physics (``backend="mujoco"``): what is tested is
+the learner, which is the same program on every backend, and its CPU compile takes a third of the
+MJX one's (5 vs 11 min for this file, cold). MJX training is covered by the sled env's tests
+(``test_custom_env_docs.py``, ``test_sweep_sharding.py``) and ``test_nonfinite.py``. The
 persistent compilation cache (``tests/conftest.py``) shares the compiled programs between the
 fixtures and with ``tests/test_cli_train.py``, which sets the same fields on the command line.
 Compiled programs: PPO init + segment (shared by every PPO ``train`` call; the BC-seeded init is
@@ -42,9 +45,9 @@ from walkerjax.train import WarmStartError, load_run, load_warm_start, train
 from walkerjax.training import PARAM_KEYS, Program, TrainState
 
 # Keep in sync with tests/test_cli_train.py (same static config -> same compiled programs).
-TINY = dict(env="passive_walker", algo="ppo", total_steps=1024, num_envs=8, rollout_length=8,
-            epochs=2, minibatches=2, segments=2, policy_hidden=(16, 16), value_hidden=(16, 16),
-            episode_seconds=1.0, env_overrides={"ctrl_hz": 50}, lr_schedule="cosine",
+TINY = dict(env="passive_walker", backend="mujoco", algo="ppo", total_steps=1024, num_envs=8,
+            rollout_length=8, epochs=2, minibatches=2, segments=2, policy_hidden=(16, 16),
+            value_hidden=(16, 16), episode_seconds=1.0, env_overrides={"ctrl_hz": 50}, lr_schedule="cosine",
             beta0=0.5, beta_decay=0.5,
             bc_steps=2048, bc_epochs=3, bc_batch_size=64, bc_learning_rate=1e-2)
 BASE = TrainConfig(**TINY)
@@ -205,7 +208,7 @@ def test_static_axis_gives_one_program_per_static_config(sweep_saves):
     # XLA compiled one init and one segment program per static config (2), though 4 chunks of 2
     # jobs ran: each group's second chunk reused its programs
     assert compiles["jit(init)"] == compiles["jit(run_segment)"] == 2, compiles
-    assert sweep_result.programs == 2 and sweep_result.physics_backends == ("jax",)
+    assert sweep_result.programs == 2 and sweep_result.physics_backends == ("mujoco",)
     assert len({c.static_key() for c in sweep_result.configs}) == 2
     for row, cfg in zip(sweep_result.rows, sweep_result.configs):
         assert cfg.policy_hidden == row["policy_hidden"]

@@ -18,7 +18,6 @@ from pathlib import Path
 from typing import Callable
 
 from walkerjax import checkpoint as ckpt
-from walkerjax.evaluation import evaluate
 from walkerjax.reporting import write_json
 
 EVAL_SEED = 1000
@@ -62,9 +61,7 @@ class BestOnEval:
 
     def __call__(self, segment: int, env_steps: int, params: dict) -> dict:
         c = self.program.config
-        summary, _ = evaluate(c.env, self.program.policy_fn(params), episodes=c.eval_episodes,
-                              seed=EVAL_SEED, env_overrides=dict(c.env_overrides),
-                              episode_seconds=c.episode_seconds)
+        summary, _ = self.program.evaluate([params], [EVAL_SEED], c.eval_episodes)[0]
         row = {"segment": segment, "env_steps": env_steps, **{k: float(summary[k]) for k in _KEYS}}
         better = self.best is None or row["mean_return"] > self.best["mean_return"]
         self.evals.append(row)

@@ -5,6 +5,8 @@ jitted ``lax.scan``; each environment plays exactly one episode (the env must be
 ``make_env(..., auto_reset=False)``) and is frozen after its first ``done``, so nothing is counted
 past the end of an episode. :func:`summarize` turns the trajectory into per-episode numbers
 (distance, speed, falls, return) and :func:`evaluate` does both from an env name.
+:func:`rollout_jobs` / :func:`evaluate_jobs` do the same for several policies (a sweep's jobs) in one
+program.
 
 Trajectory layout (numpy, time-major): ``traj[k][t, i]`` is step ``t`` of env ``i``.
 
@@ -45,7 +47,7 @@ each new closure compiles anew.
 from __future__ import annotations
 
 import time
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import equinox as eqx
 import jax
@@ -129,7 +131,8 @@ def _freeze(new: State, old: State, keep: jax.Array) -> State:
                        info=jax.tree.map(pick, new.info, old.info))
 
 
-def _build_program(env: Env, policy_static, num_envs: int, num_steps: int, record_qpos: bool):
+def _build_program(env: Env, policy_static, num_envs: int, num_steps: int, record_qpos: bool,
+                   jobs: bool):
     raw = env.unwrapped
     heights_fn, contact_fn = _contact_fns(raw)
     state_contact_fn = raw.state_foot_contact
@@ -181,7 +184,8 @@ def _build_program(env: Env, policy_static, num_envs: int, num_steps: int, recor
             traj["qpos0"] = state0.pipeline_state.qpos
         return traj
 
-    return jax.jit(program)
+    # jobs: policies stacked on a leading axis, one reset key each -> one program for them all
+    return jax.jit(jax.vmap(program) if jobs else program)
 
 
 # --- API -------------------------------------------------------------------------------------
@@ -197,7 +201,21 @@ def rollout(env: Env, policy_fn: PolicyFn, key: jax.Array, num_envs: int,
     progress lines (compile / run times). Returns the numpy trajectory described in the module
     docstring.
     """
+    return rollout_jobs(env, [policy_fn], [key], num_envs, num_steps, record_qpos, log)[0]
+
+
+def rollout_jobs(env: Env, policy_fns: Sequence[PolicyFn], keys: Sequence[jax.Array],
+                 num_envs: int, num_steps: int | None = None, record_qpos: bool = False,
+                 log: Callable[[str], None] | None = None) -> list[dict[str, np.ndarray]]:
+    """:func:`rollout` of several policies (e.g. a sweep's jobs), policy ``j`` from reset key
+    ``keys[j]``: the trajectories are those of one :func:`rollout` each, but policies of one
+    structure (same network, different weights) run side by side in ONE compiled program, so
+    the jobs share its compile and its step latency (on a GPU the short rollout is latency-bound).
+    Returns one trajectory per policy, in order."""
     _check_env(env)
+    if len(policy_fns) != len(keys) or not policy_fns:
+        raise ValueError(f"rollout_jobs needs one reset key per policy, got {len(policy_fns)} "
+                         f"policies and {len(keys)} keys")
     if num_steps is None:
         num_steps = episode_length(env)
         if num_steps is None:
@@ -205,32 +223,53 @@ def rollout(env: Env, policy_fn: PolicyFn, key: jax.Array, num_envs: int,
     num_envs, num_steps = int(num_envs), int(num_steps)
     if num_envs < 1 or num_steps < 1:
         raise ValueError(f"num_envs and num_steps must be >= 1, got {num_envs}, {num_steps}")
-    policy_dyn, policy_static = eqx.partition(policy_fn, eqx.is_array)
-    leaves, treedef = jax.tree.flatten(policy_static)
-    cache_key = (id(env), treedef, tuple(_hashable(x) for x in leaves), num_envs, num_steps,
-                 bool(record_qpos))
+    groups: dict[tuple, list[int]] = {}       # policies of one static structure -> one program
+    parts = [eqx.partition(fn, eqx.is_array) for fn in policy_fns]
+    for j, (_, static) in enumerate(parts):
+        leaves, treedef = jax.tree.flatten(static)
+        groups.setdefault((treedef, tuple(_hashable(x) for x in leaves)), []).append(j)
+    trajs: list = [None] * len(policy_fns)
+    for structure, members in groups.items():
+        jobs = len(members) > 1
+        dyn = [parts[j][0] for j in members]
+        dyn = jax.tree.map(lambda *x: jnp.stack(x), *dyn) if jobs else dyn[0]
+        key = jnp.stack([keys[j] for j in members]) if jobs else keys[members[0]]
+        compiled = _compiled(env, structure, parts[members[0]][1], dyn, key, num_envs, num_steps,
+                             record_qpos, len(members) if jobs else None, log)
+        t0 = time.perf_counter()
+        if log:
+            log(f"rolling out {len(members) * num_envs} episodes ({num_steps} steps, "
+                f"{num_steps * env.dt:.1f} s of sim each"
+                + (f"; {len(members)} policies x {num_envs}" if jobs else "") + ")...")
+        traj = jax.device_get(compiled(dyn, key))
+        traj = {k: jax.tree.map(np.asarray, v) for k, v in traj.items()}
+        if log:
+            log(f"rolled out in {time.perf_counter() - t0:.1f} s")
+        for i, j in enumerate(members):
+            trajs[j] = jax.tree.map(lambda a, i=i: a[i], traj) if jobs else traj
+    return trajs
+
+
+def _compiled(env: Env, structure: tuple, policy_static, dyn, key, num_envs: int,
+              num_steps: int, record_qpos: bool, jobs: int | None, log):
+    """The cached compiled rollout program for this env, policy structure and shapes."""
+    cache_key = (id(env), *structure, num_envs, num_steps, bool(record_qpos), jobs)
     entry = _PROGRAMS.get(cache_key)
     if entry is None or entry[0] is not env:
         t0 = time.perf_counter()
         if log:
-            log(f"compiling rollout program ({num_envs} envs x {num_steps} steps)...")
-        jitted = _build_program(env, policy_static, num_envs, num_steps, record_qpos)
-        compiled = jitted.lower(policy_dyn, key).compile()
+            log(f"compiling rollout program ({num_envs} envs x {num_steps} steps"
+                + (f", {jobs} policies" if jobs else "") + ")...")
+        jitted = _build_program(env, policy_static, num_envs, num_steps, record_qpos,
+                                jobs is not None)
+        compiled = jitted.lower(dyn, key).compile()
         if log:
             log(f"compiled in {time.perf_counter() - t0:.1f} s")
         if len(_PROGRAMS) >= _MAX_PROGRAMS:
             _PROGRAMS.pop(next(iter(_PROGRAMS)))
         entry = (env, compiled)   # keeps env alive so its id cannot be reused
         _PROGRAMS[cache_key] = entry
-    t0 = time.perf_counter()
-    if log:
-        log(f"rolling out {num_envs} episodes ({num_steps} steps, {num_steps * env.dt:.1f} s "
-            "of sim each)...")
-    traj = jax.device_get(entry[1](policy_dyn, key))
-    traj = {k: jax.tree.map(np.asarray, v) for k, v in traj.items()}
-    if log:
-        log(f"rolled out in {time.perf_counter() - t0:.1f} s")
-    return traj
+    return entry[1]
 
 
 def episode_stats(traj: dict[str, np.ndarray], dt: float) -> dict[str, np.ndarray]:
@@ -317,15 +356,38 @@ def evaluate(env_name: str, policy_fn: PolicyFn | str = "expert", episodes: int 
     (``env.unwrapped.expert_action``). Returns ``(summary, traj)``: :func:`summarize`'s dict (plus
     ``dt``) and the :func:`rollout` trajectory.
     """
-    env = get_eval_env(env_name, episode_seconds, **(env_overrides or {}))
-    if isinstance(policy_fn, str):
-        if policy_fn != "expert":
-            raise ValueError(f"unknown policy {policy_fn!r}: pass a callable or 'expert'")
-        if env.unwrapped.expert_action is None:
-            raise ValueError(f"env {env_name!r} has no expert_action")
-        policy_fn = env.unwrapped.expert_action
-    traj = rollout(env, policy_fn, jax.random.key(seed), episodes, record_qpos=record_qpos,
-                   log=log)
-    summary = summarize(traj, env.dt)
-    summary["dt"] = float(env.dt)
-    return summary, traj
+    return evaluate_jobs(env_name, [policy_fn], [seed], episodes, env_overrides, record_qpos,
+                         episode_seconds, log)[0]
+
+
+def evaluate_jobs(env_name: str, policy_fns: Sequence[PolicyFn | str], seeds: Sequence[int],
+                  episodes: int = 100, env_overrides: dict | None = None,
+                  record_qpos: bool = False, episode_seconds: float | None = None,
+                  log: Callable[[str], None] | None = None) -> list[tuple[dict, dict]]:
+    """:func:`evaluate` of several policies (a sweep's jobs), policy ``j`` on the episodes of
+    reset seed ``seeds[j]``, as one compiled program for all policies of one network structure
+    (:func:`rollout_jobs`). Returns ``(summary, traj)`` per policy, in order."""
+    if len(policy_fns) != len(seeds):
+        raise ValueError(f"evaluate_jobs needs one seed per policy, got {len(policy_fns)} "
+                         f"policies and {len(seeds)} seeds")
+    overrides = dict(env_overrides or {})
+    if overrides.get("backend") == "warp":    # MuJoCo Warp's contact buffers: one per world
+        overrides.setdefault("warp_worlds", len(policy_fns) * int(episodes))
+    env = get_eval_env(env_name, episode_seconds, **overrides)
+    fns = []
+    for fn in policy_fns:
+        if isinstance(fn, str):
+            if fn != "expert":
+                raise ValueError(f"unknown policy {fn!r}: pass a callable or 'expert'")
+            if env.unwrapped.expert_action is None:
+                raise ValueError(f"env {env_name!r} has no expert_action")
+            fn = env.unwrapped.expert_action
+        fns.append(fn)
+    trajs = rollout_jobs(env, fns, [jax.random.key(int(s)) for s in seeds], episodes,
+                         record_qpos=record_qpos, log=log)
+    results = []
+    for traj in trajs:
+        summary = summarize(traj, env.dt)
+        summary["dt"] = float(env.dt)
+        results.append((summary, traj))
+    return results

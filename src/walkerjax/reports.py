@@ -90,11 +90,9 @@ def evaluate_run(program, params, out: str | Path, episodes: int, video: str = "
     ``video="none"``, ``eval_episode.gif``/``.mp4`` into ``out``. Returns eval.json's dict."""
     log, table, out = log or _quiet, table or _quiet, Path(out)
     cfg = program.config
-    policy = program.policy_fn(params)
-    log(f"evaluating the deterministic policy on {episodes} episodes...")
-    summary, traj = evaluation.evaluate(cfg.env, policy, episodes=episodes, seed=seed,
-                                        env_overrides=dict(cfg.env_overrides), record_qpos=True,
-                                        episode_seconds=cfg.episode_seconds, log=log)
+    log(f"evaluating the deterministic policy on {episodes} episodes ({program.backend} "
+        "physics)...")
+    summary, traj = program.evaluate([params], [seed], episodes, record_qpos=True, log=log)[0]
     result = summary_entries(summary)
     result.update(seed=seed, **(extra or {}))
     if summary.get("nonfinite_rate", 0) > 0:
@@ -103,7 +101,7 @@ def evaluate_run(program, params, out: str | Path, episodes: int, video: str = "
             "those episodes end there and count as falls")
     table(f"evaluation, {episodes} episodes", summary_rows(result))
     out.mkdir(parents=True, exist_ok=True)
-    env = evaluation.get_eval_env(cfg.env, cfg.episode_seconds, **dict(cfg.env_overrides))
+    env = evaluation.get_eval_env(cfg.env, cfg.episode_seconds, **program.eval_overrides)
     viz.gait_figure(traj, summary["dt"], 0, out / "eval_gait.png", model=env,
                     title=f"{cfg.env}: policy")
     if video != "none":

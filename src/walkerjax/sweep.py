@@ -54,6 +54,28 @@ class SweepResult:
     params: list[dict] | None = None  # per job final params (``keep_params=True``)
     physics_backends: tuple[str, ...] = ()   # what the programs ran on ("auto" resolved)
 
+    def evaluate(self, seeds: Sequence[int], episodes: int = 100, log=None) -> list[dict]:
+        """Deterministic evaluation of every job's final params (``keep_params=True``), job ``j``
+        on ``episodes`` episodes from reset seed ``seeds[j]``, on the physics it trained on: one
+        compiled evaluation for all jobs of one static configuration
+        (:meth:`walkerjax.training.Program.evaluate`). Returns :func:`walkerjax.evaluation.summarize`
+        dicts, one per job."""
+        if self.params is None:
+            raise ValueError("SweepResult.evaluate needs the jobs' params: run sweep(..., keep_params=True)")
+        if len(seeds) != len(self.configs):
+            raise ValueError(f"one reset seed per job: {len(self.configs)} jobs, {len(seeds)} seeds")
+        groups: dict[tuple, list[int]] = {}
+        for j, cfg in enumerate(self.configs):
+            groups.setdefault(cfg.static_key(), []).append(j)
+        summaries: list = [None] * len(self.configs)
+        for members in groups.values():
+            program = Program(self.configs[members[0]])
+            done = program.evaluate([self.params[j] for j in members], [seeds[j] for j in members],
+                                    episodes, log=log)
+            for j, (summary, _) in zip(members, done):
+                summaries[j] = summary
+        return summaries
+
 
 def expand_grid(config: TrainConfig, grid: Mapping[str, Sequence[Any]]) -> list[tuple[dict, TrainConfig]]:
     """All grid points (in grid order) with their configs; raises on unknown fields or empty axes."""

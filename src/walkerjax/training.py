@@ -17,14 +17,14 @@ an algorithm is one module with an :class:`walkerjax.algos.base.Algorithm` and o
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, Sequence
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from walkerjax import normalization, rollout
+from walkerjax import evaluation, normalization, rollout
 from walkerjax.algos import bc, ppo, trpo
 from walkerjax.algos.base import Algorithm, schedule
 from walkerjax.algos.gae import gae
@@ -192,3 +192,20 @@ class Program:
         """``state -> action`` for :func:`walkerjax.evaluation.evaluate`; the parameters travel as
         pytree leaves (a ``Partial``), so new weights reuse the compiled evaluation program."""
         return jax.tree_util.Partial(self._act_on_state, params["policy"], params["obs_stats"])
+
+    @property
+    def eval_overrides(self) -> dict:
+        """Env options an evaluation of this program's policies uses: the run's ``env_overrides``
+        on the physics backend it trained on (``"auto"`` resolved)."""
+        return {**dict(self.config.env_overrides), "backend": self.backend}
+
+    def evaluate(self, params: Sequence[dict], seeds: Sequence[int], episodes: int,
+                 record_qpos: bool = False, log=None) -> list[tuple[dict, dict]]:
+        """Deterministic evaluation of each params dict (e.g. a sweep's jobs of this static
+        configuration) on ``episodes`` episodes from its reset seed, on the env and physics the
+        program trains on; one compiled program for them all
+        (:func:`walkerjax.evaluation.evaluate_jobs`). Returns ``(summary, traj)`` per params."""
+        c = self.config
+        return evaluation.evaluate_jobs(c.env, [self.policy_fn(p) for p in params], seeds,
+                                        episodes, self.eval_overrides, record_qpos,
+                                        c.episode_seconds, log)
