@@ -54,14 +54,16 @@ def main():
     first_b, second_b, together = timed(program, params, seeds, args.episodes)
     first_1, second_1, alone = timed(program, params[:1], seeds[:1], args.episodes)
     sequential = (first_1 - second_1) + jobs * second_1     # one compile, then a run per job
-    assert together[0] == alone[0], (together[0], alone[0])   # the batch changes no number
+    # the same episodes; a batched matmul rounds differently, which chaotic gaits amplify
+    drift = abs(together[0]["mean_return"] - alone[0]["mean_return"])
     rows = [["all jobs in one program", jobs, first_b - second_b, second_b, first_b],
             ["one job at a time", jobs, first_1 - second_1, jobs * second_1, sequential]]
     table(f"evaluating {jobs} jobs x {args.episodes} episodes of {program.config.env} "
           f"({program.backend} physics) on {device_tag()}",
           ["how", "jobs", "compile_s", "run_s", "total_s"], rows)
     print(f"one program for all jobs: {sequential / first_b:.2f}x faster in total, "
-          f"{jobs * second_1 / second_b:.2f}x in run time", flush=True)
+          f"{jobs * second_1 / second_b:.2f}x in run time; job 0's mean return batched vs alone: "
+          f"{together[0]['mean_return']:.2f} vs {alone[0]['mean_return']:.2f}", flush=True)
     write(f"{device_tag()}_eval_jobs", {
         "env": program.config.env, "backend": program.backend, "jobs": jobs,
         "episodes": args.episodes, "runs": args.runs,
@@ -69,7 +71,9 @@ def main():
         "single": {"first_call_s": first_1, "cached_call_s": second_1},
         "sequential_total_s": sequential, "speedup_total": sequential / first_b,
         "speedup_run": jobs * second_1 / second_b,
-        "mean_returns": [s["mean_return"] for s in together], "jax_backend": jax.default_backend()})
+        "mean_returns": [s["mean_return"] for s in together],
+        "job0_mean_return_alone": alone[0]["mean_return"], "job0_return_drift": drift,
+        "jax_backend": jax.default_backend()})
 
 
 if __name__ == "__main__":

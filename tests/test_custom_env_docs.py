@@ -74,7 +74,9 @@ def test_sweep_result_evaluates_each_job_as_it_would_alone(doc_run):
     for cfg, p, seed, summary in zip(configs, params, seeds, got):
         alone, _ = evaluation.evaluate("sled", Program(cfg).policy_fn(p), episodes=3, seed=seed,
                                        env_overrides={"backend": "jax"})
-        assert summary == alone
+        assert summary.keys() == alone.keys()
+        for k in summary:    # batched matmuls may round differently from one job's
+            assert summary[k] == pytest.approx(alone[k], rel=1e-5, abs=1e-6), k
     assert got[0]["mean_distance"] != got[2]["mean_distance"]    # own weights, own seed
     with pytest.raises(ValueError, match="one reset seed per job"):
         result.evaluate(seeds[:2])

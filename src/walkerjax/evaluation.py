@@ -208,8 +208,9 @@ def rollout_jobs(env: Env, policy_fns: Sequence[PolicyFn], keys: Sequence[jax.Ar
                  num_envs: int, num_steps: int | None = None, record_qpos: bool = False,
                  log: Callable[[str], None] | None = None) -> list[dict[str, np.ndarray]]:
     """:func:`rollout` of several policies (e.g. a sweep's jobs), policy ``j`` from reset key
-    ``keys[j]``: the trajectories are those of one :func:`rollout` each, but policies of one
-    structure (same network, different weights) run side by side in ONE compiled program, so
+    ``keys[j]``: the trajectories are those of one :func:`rollout` each (up to the float rounding
+    of a batched network evaluation, which a long chaotic episode can amplify), but policies of
+    one structure (same network, different weights) run side by side in ONE compiled program, so
     the jobs share its compile and its step latency (on a GPU the short rollout is latency-bound).
     Returns one trajectory per policy, in order."""
     _check_env(env)
