@@ -161,7 +161,8 @@ def test_a_step_with_a_non_finite_gradient_is_skipped():
 
 
 def test_training_through_nan_actions_and_huge_forces_stays_finite(faulty_walker):
-    cfg = TrainConfig(env="faulty_walker", algo="ppo", total_steps=1024, num_envs=8,
+    # MJX physics: the huge forces go through xfrc_applied, which the native state does not carry
+    cfg = TrainConfig(env="faulty_walker", backend="jax", algo="ppo", total_steps=1024, num_envs=8,
                       rollout_length=8, epochs=2, minibatches=2, segments=1,
                       policy_hidden=(16, 16), value_hidden=(16, 16), episode_seconds=1.0,
                       env_overrides={"ctrl_hz": 50}, normalize_obs=True, normalize_reward=True,

@@ -150,7 +150,7 @@ class TrainConfig:
     episode_seconds: float | None = static(None, _rule(   # None: the env's default episode length
         "number", lambda v: v is None or (_is_number(v) and v > 0),
         "must be a number > 0, or None (the env's episode length)"))
-    backend: str = static("jax", _choice(BACKENDS))        # MJX jax/warp, native "mujoco", or "auto"
+    backend: str = static("auto", _choice(BACKENDS))   # "auto": Warp on GPU, native on CPU (resolve_backend)
     algo: str = static("ppo", _choice(ALGOS))              # "ppo", "trpo", or "bc" (behaviour cloning only)
     # --- budget and batch shapes ---------------------------------------------------------------------
     total_steps: int = static(1_000_000, _POSITIVE_INT)   # env (control) steps over all envs
