@@ -166,8 +166,9 @@ def test_stick_figure_video_and_learning_curve(tmp_path):
     assert open(png, "rb").read(4) == b"\x89PNG"
 
 
-def test_pytree_policy_reuses_compiled_program():
+def test_pytree_policy_reuses_compiled_program(monkeypatch):
     import equinox as eqx
+    monkeypatch.setattr(evaluation, "_PROGRAMS", {})     # an empty cache: count this test's programs
 
     class Gain(eqx.Module):
         k: jax.Array
@@ -177,16 +178,16 @@ def test_pytree_policy_reuses_compiled_program():
 
     env = EpisodeWrapper(_Toy(), episode_length=4)
     t1 = evaluation.rollout(env, Gain(jnp.asarray(0.5)), jax.random.key(0), 3, 4)
-    n_programs = len(evaluation._PROGRAMS)
     t2 = evaluation.rollout(env, Gain(jnp.asarray(1.0)), jax.random.key(0), 3, 4)
-    assert len(evaluation._PROGRAMS) == n_programs     # new weights, same compiled program
+    assert len(evaluation._PROGRAMS) == 1     # new weights, same compiled program
     np.testing.assert_allclose(t1["x_position"][-1], 2.0)
     np.testing.assert_allclose(t2["x_position"][-1], 3.0)
     np.testing.assert_allclose(t2["alive"].sum(0), 3)
 
 
-def test_rollout_jobs_equals_one_rollout_per_policy_and_shares_a_program():
+def test_rollout_jobs_equals_one_rollout_per_policy_and_shares_a_program(monkeypatch):
     import equinox as eqx
+    monkeypatch.setattr(evaluation, "_PROGRAMS", {})     # an empty cache: count this test's programs
 
     class Gain(eqx.Module):
         k: jax.Array
@@ -197,9 +198,8 @@ def test_rollout_jobs_equals_one_rollout_per_policy_and_shares_a_program():
     env = EpisodeWrapper(_Toy(), episode_length=6)
     policies = [Gain(jnp.asarray(0.5)), lambda s: jnp.full((1,), 0.75), Gain(jnp.asarray(1.5))]
     keys = [jax.random.key(s) for s in (3, 4, 5)]
-    n_programs = len(evaluation._PROGRAMS)
     together = evaluation.rollout_jobs(env, policies, keys, num_envs=16, num_steps=6)
-    assert len(evaluation._PROGRAMS) == n_programs + 2    # the two Gains: one program
+    assert len(evaluation._PROGRAMS) == 2    # the two Gains share one program, the closure has one
     for pol, key, traj in zip(policies, keys, together):
         alone = evaluation.rollout(env, pol, key, num_envs=16, num_steps=6)
         assert alone.keys() == traj.keys()
