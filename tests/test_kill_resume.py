@@ -1,8 +1,8 @@
 """Crash safety: a training run SIGKILLed 4 times in its training loop and resumed each time ends
 exactly where the same run without interruptions ends: the same per-iteration metrics and the same
-final parameters. Every other kill comes at a random point (0-0.25 s after training has begun);
-the others come as soon as a checkpoint save is seen in progress, so that interrupted saves are
-tested on every run, not only when the random points happen to fall in one.
+final parameters. Every other kill comes at a random point (0-0.25 s after the restarted process
+completed its first save); the others come as soon as a checkpoint save is seen in progress, so
+that interrupted saves are tested on every run, not only when the random points fall in one.
 
 The run is tiny (128 segments of one 16-step iteration, a checkpoint after each) so that it spends
 most of its time saving; each resume starts a fresh ``walkerjax train --resume`` process, whose
@@ -80,7 +80,7 @@ def test_four_kills_and_resumes_end_as_the_uninterrupted_run(tmp_path, monkeypat
     kills = during_save = 0
     while kills < KILLS:
         resume = ["--resume"] if ckpt.latest(run) else (["--force"] if run.exists() else [])
-        before = _saves(run)
+        before, latest = _saves(run), ckpt.latest(run)
         proc = subprocess.Popen(_command(run, *resume), env=_env(), stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL)
         started = time.monotonic()
@@ -95,7 +95,13 @@ def test_four_kills_and_resumes_end_as_the_uninterrupted_run(tmp_path, monkeypat
                     proc.kill()
                     raise AssertionError(f"no save in progress {STALL_S:.0f} s after a restart")
                 time.sleep(0.001)
-        else:                                                   # at a random point
+        else:   # at a random point after this process's first complete save (progress on a
+            # slow machine too, where a save can outlast the random delay)
+            while ckpt.latest(run) == latest and proc.poll() is None:
+                if time.monotonic() - started > STALL_S:
+                    proc.kill()
+                    raise AssertionError(f"no complete checkpoint {STALL_S:.0f} s after a restart")
+                time.sleep(0.005)
             time.sleep(rng.uniform(0.0, 0.25))
         if proc.poll() is not None:
             break                                               # it finished first
