@@ -68,6 +68,16 @@ def _metrics(run: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
+def _wait_while(proc, started: float, condition, what: str, poll: float) -> None:
+    """Polls until ``condition()`` is false or ``proc`` has exited; kills it and fails after
+    STALL_S seconds from ``started``."""
+    while condition() and proc.poll() is None:
+        if time.monotonic() - started > STALL_S:
+            proc.kill()
+            raise AssertionError(f"no {what} {STALL_S:.0f} s after a restart: hung")
+        time.sleep(poll)
+
+
 def test_four_kills_and_resumes_end_as_the_uninterrupted_run(tmp_path, monkeypatch):
     from walkerjax import envs
     monkeypatch.setattr(envs, "_REGISTRY", dict(envs._REGISTRY))
@@ -84,24 +94,14 @@ def test_four_kills_and_resumes_end_as_the_uninterrupted_run(tmp_path, monkeypat
         proc = subprocess.Popen(_command(run, *resume), env=_env(), stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL)
         started = time.monotonic()
-        while _saves(run) == before and proc.poll() is None:   # until training has begun
-            if time.monotonic() - started > STALL_S:            # start-up is well under a minute
-                proc.kill()
-                raise AssertionError(f"no checkpoint {STALL_S:.0f} s after a restart: hung")
-            time.sleep(0.005)
+        # start-up is well under a minute
+        _wait_while(proc, started, lambda: _saves(run) == before, "a checkpoint", 0.005)
         if kills % 2:                                           # as soon as a save is seen
-            while not _saving(run) and proc.poll() is None:
-                if time.monotonic() - started > STALL_S:
-                    proc.kill()
-                    raise AssertionError(f"no save in progress {STALL_S:.0f} s after a restart")
-                time.sleep(0.001)
+            _wait_while(proc, started, lambda: not _saving(run), "a save in progress", 0.001)
         else:   # at a random point after this process's first complete save (progress on a
             # slow machine too, where a save can outlast the random delay)
-            while ckpt.latest(run) == latest and proc.poll() is None:
-                if time.monotonic() - started > STALL_S:
-                    proc.kill()
-                    raise AssertionError(f"no complete checkpoint {STALL_S:.0f} s after a restart")
-                time.sleep(0.005)
+            _wait_while(proc, started, lambda: ckpt.latest(run) == latest,
+                        "a complete checkpoint", 0.005)
             time.sleep(rng.uniform(0.0, 0.25))
         if proc.poll() is not None:
             break                                               # it finished first
