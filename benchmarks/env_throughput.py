@@ -15,56 +15,12 @@ from __future__ import annotations
 
 import argparse
 import os
-import time
 
 import jax
-import numpy as np
 
-from common import compile_and_time, table, write
+from common import table, write
 
-import walkerjax as wj
-from walkerjax.envs import step_batch
-from walkerjax.envs.passive_walker import load_model
-
-
-def mjx_rate(env_name: str, batch: int, steps: int, backend: str, iterations: int,
-             ls_iterations: int):
-    """(env steps/s, physics steps/s, compile s) of ``batch`` expert-driven envs."""
-    extra = {"warp_worlds": batch} if backend == "warp" else {}
-    env = wj.make_env(env_name, backend=backend, iterations=iterations,
-                      ls_iterations=ls_iterations, **extra)
-    expert = jax.vmap(env.unwrapped.expert_action)
-
-    def run(keys):
-        s = jax.vmap(env.reset)(keys)
-        def body(s, _):
-            return step_batch(env, s, expert(s)), None
-        s, _ = jax.lax.scan(body, s, None, length=steps)
-        return s.obs
-
-    keys = jax.random.split(jax.random.PRNGKey(0), batch)
-    _, compile_s, median_s, _ = compile_and_time(run, keys, repeats=3)
-    env_steps = batch * steps
-    return env_steps / median_s, env_steps * env.unwrapped.n_substeps / median_s, compile_s
-
-
-def native_rate(batch: int, steps: int):
-    import mujoco
-    from mujoco import rollout
-    m = load_model()
-    d = mujoco.MjData(m)
-    nthread = os.cpu_count()
-    state0 = np.zeros((batch, mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS)))
-    mujoco.mj_getState(m, d, state0[0], mujoco.mjtState.mjSTATE_FULLPHYSICS)
-    state0[:] = state0[0]
-    ctrl = np.zeros((batch, steps * 5, m.nu))
-    datas = [mujoco.MjData(m) for _ in range(nthread)]
-    with rollout.Rollout(nthread=nthread) as r:
-        r.rollout([m] * batch, datas, state0, ctrl)   # warm-up
-        t = time.perf_counter()
-        r.rollout([m] * batch, datas, state0, ctrl)
-        dt = time.perf_counter() - t
-    return batch * steps * 5 / dt, nthread
+from walkerjax.bench import native_rate, physics_rate
 
 
 def main():
@@ -84,26 +40,26 @@ def main():
                 for solver in args.solver:
                     it, ls = (int(x) for x in solver.split("/"))
                     try:
-                        esps, psps, comp = mjx_rate(env_name, batch, args.steps, backend, it, ls)
+                        r = physics_rate(env_name, backend, batch, args.steps, iterations=it,
+                                         ls_iterations=ls)
                     except Exception as e:  # noqa: BLE001 - record unavailable backends
                         print(f"{env_name} {backend} {solver} batch {batch}: "
                               f"{type(e).__name__}: {e}"[:300])
                         continue
                     engine = (f"mujoco-in-loop ({os.cpu_count()} threads)" if backend == "mujoco"
                               else f"mjx-{backend}")
-                    rows.append([env_name, engine, solver, batch, esps, psps, comp])
+                    rows.append([env_name, engine, solver, batch, r["env_steps_per_s"],
+                                 r["physics_steps_per_s"], r["compile_s"]])
                     results.append({"env": env_name, "engine": engine, "solver": solver,
-                                    "batch": batch, "env_steps_per_s": esps,
-                                    "physics_steps_per_s": psps, "compile_s": comp,
+                                    "batch": batch, **r,
                                     "device": getattr(dev, "device_kind", dev.platform)})
                     print(rows[-1], flush=True)
             if env_name == "passive_walker":
-                sps, nthread = native_rate(batch, min(args.steps, 200))
-                rows.append([env_name, f"native-mujoco ({nthread} threads)", "4/8", batch,
-                             sps / 5, sps, 0.0])
-                results.append({"env": env_name, "engine": "native-mujoco", "threads": nthread,
-                                "solver": "4/8", "batch": batch, "env_steps_per_s": sps / 5,
-                                "physics_steps_per_s": sps})
+                r = native_rate(env_name, batch, min(args.steps, 200))
+                rows.append([env_name, f"native-mujoco ({r['threads']} threads)", "4/8", batch,
+                             r["env_steps_per_s"], r["physics_steps_per_s"], 0.0])
+                results.append({"env": env_name, "engine": "native-mujoco", "solver": "4/8",
+                                "batch": batch, **r})
     table("env throughput, expert-driven with auto-reset (median of 3 timed calls)",
           ["env", "engine", "solver", "batch", "env steps/s", "physics steps/s", "compile s"],
           rows)

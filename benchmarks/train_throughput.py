@@ -18,26 +18,12 @@ import tempfile
 
 import jax
 
-from common import compile_and_time, table, write
+from common import table, write
 
 import walkerjax as wj
+from walkerjax.bench import physics_rate
 from walkerjax.config_io import apply_overrides, load_config
-from walkerjax.envs import step_batch
-
-
-def physics_only(cfg: wj.TrainConfig, num_envs: int, steps: int) -> float:
-    env = wj.make_env(cfg.env, backend=cfg.backend, **dict(cfg.env_overrides))
-    expert = jax.vmap(env.unwrapped.expert_action)
-
-    def run(keys):
-        s = jax.vmap(env.reset)(keys)
-        s, _ = jax.lax.scan(lambda s, _: (step_batch(env, s, expert(s)), None), s, None,
-                            length=steps)
-        return s.obs
-
-    _, _, median_s, _ = compile_and_time(run, jax.random.split(jax.random.PRNGKey(0), num_envs),
-                                         repeats=3)
-    return num_envs * steps / median_s
+from walkerjax.train import clear_compiled
 
 
 def timed_run(cfg: wj.TrainConfig, seeds: int) -> tuple[float, float]:
@@ -75,9 +61,11 @@ def main():
                            total_steps=n * args.rollout_length * args.iterations,
                            segments=max(2, args.iterations // 5))
         cold, compile_cold = timed_run(cfg, args.seeds)
+        clear_compiled()                     # the second run compiles again, from the disk cache
         warm, compile_cached = (cold, float("nan")) if args.no_cached_run else \
-            timed_run(cfg, args.seeds)       # same program: compile hits the disk cache
-        phys = physics_only(cfg, n * args.seeds, args.rollout_length * 5)
+            timed_run(cfg, args.seeds)
+        phys = physics_rate(cfg.env, cfg.backend, n * args.seeds, args.rollout_length * 5,
+                            **dict(cfg.env_overrides))["env_steps_per_s"]
         frac = 1.0 - warm / phys
         rows.append([cfg.env, cfg.backend, n, args.seeds, cfg.epochs, cfg.minibatches, warm, phys,
                      f"{frac:.0%}", compile_cold, compile_cached])

@@ -146,7 +146,8 @@ def test_train_resume_of_a_finished_run(train_dir, capsys):
     assert main(argv) == 0                  # its config.json, no --set: nothing left to run
     out = capsys.readouterr().out
     assert "resumed from segment 2 of 2 (1,024 env steps done); nothing left to train" in out
-    assert "compiling the training segment (8 iterations): done in" in out
+    # the run's own programs, compiled by the first train in this process
+    assert "reusing the compiled training segment (8 iterations)" in out
     after = json.loads((train_dir / "result.json").read_text())
     assert after["env_steps"] == before["env_steps"] == 1024
     assert after["final_return"] == before["final_return"]

@@ -10,6 +10,9 @@ train_mod = importlib.import_module("walkerjax.train")     # the package exports
 
 
 def test_compile_logs_start_heartbeat_and_time(monkeypatch):
+    monkeypatch.setattr(train_mod, "_PROGRAMS", {})
+    program = types.SimpleNamespace(config=types.SimpleNamespace(static_key=lambda: ("toy",)))
+
     class SlowJit:
         def __init__(self, fn):
             self.fn = fn
@@ -19,8 +22,8 @@ def test_compile_logs_start_heartbeat_and_time(monkeypatch):
 
     monkeypatch.setattr(train_mod.jax, "jit", SlowJit)
     lines = []
-    compiled, seconds = train_mod._compile(lambda x: x, 1.0, name="toy program", log=lines.append,
-                                           heartbeat_s=0.1)
+    compiled, seconds = train_mod._compile(program, lambda x: x, 1.0, name="toy program",
+                                           log=lines.append, heartbeat_s=0.1)
     assert compiled == "compiled" and seconds >= 0.35
     assert lines[0] == "compiling the toy program..."
     assert any(ln.startswith("still compiling the toy program (") for ln in lines[1:-1]), lines
@@ -28,3 +31,9 @@ def test_compile_logs_start_heartbeat_and_time(monkeypatch):
     n = len(lines)
     time.sleep(0.25)
     assert len(lines) == n                 # the heartbeat stopped with the compile
+    # the same static key and argument types again: the compiled program, nothing compiled
+    assert train_mod._compile(program, lambda x: x, 2.0, name="toy program",
+                              log=lines.append) == ("compiled", 0.0)
+    assert lines[-1] == "reusing the compiled toy program (same static configuration)"
+    monkeypatch.setattr(train_mod.jax, "jit", None)   # a compile would now fail
+    assert train_mod._compile(program, lambda x: x, 3.0, name="toy program")[0] == "compiled"

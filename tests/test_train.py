@@ -21,6 +21,7 @@ schedule and the does-it-learn check). The sweep fixture counts XLA compilations
 from __future__ import annotations
 
 import collections
+import contextlib
 import csv
 import importlib
 import json
@@ -43,6 +44,8 @@ from walkerjax.config_io import from_dict
 from walkerjax.sweep import sweep
 from walkerjax.train import WarmStartError, load_run, load_warm_start, train
 from walkerjax.training import PARAM_KEYS, Program, TrainState
+
+train_module = importlib.import_module("walkerjax.train")   # walkerjax.train is the function
 
 # Keep in sync with tests/test_cli_train.py (same static config -> same compiled programs).
 TINY = dict(env="passive_walker", backend="mujoco", algo="ppo", total_steps=1024, num_envs=8,
@@ -107,33 +110,40 @@ def other_run():
 SWEEP_GRID = {"policy_hidden": [(16, 16), (8,)], "seed": [0, 1], "learning_rate": [1e-3, 3e-4]}
 
 
+@contextlib.contextmanager
+def counting_compiles():
+    """A Counter of the XLA compilations (by program name) run inside the block; it counts every
+    compile, persistent-cache hits included."""
+    compiles = collections.Counter()
+
+    def on_duration(event, seconds, **kwargs):
+        if event == "/jax/core/compile/backend_compile_duration":
+            compiles[kwargs.get("fun_name")] += 1
+
+    jax.monitoring.register_event_duration_secs_listener(on_duration)
+    try:
+        yield compiles
+    finally:
+        jax.monitoring.unregister_event_duration_listener(on_duration)
+
+
 @pytest.fixture(scope="module")
 def sweep_saves(tmp_path_factory):
     """The sweep of SWEEP_GRID with an out_dir, the jobs each of its saves wrote, and the XLA
     compilations it ran (a Counter of program names)."""
     sweep_module = importlib.import_module("walkerjax.sweep")   # walkerjax.sweep is the function
     saves, real_save = [], sweep_module.save
-    compiles = collections.Counter()
 
     def recording_save(result, out, grid):
         saves.append([dict(r) for r in result.rows])
         real_save(result, out, grid)
 
-    def on_duration(event, seconds, **kwargs):
-        # fires for every XLA compile, persistent-cache hits included
-        if event == "/jax/core/compile/backend_compile_duration":
-            compiles[kwargs.get("fun_name")] += 1
-
-    jax.monitoring.register_event_duration_secs_listener(on_duration)
-    try:
-        with pytest.MonkeyPatch.context() as mp:
-            mp.setattr(sweep_module, "save", recording_save)
-            # chunk_size=2: each compiled call vmaps 2 jobs, the same program as the CLI's 2-seed
-            # sweep.
-            result = sweep(BASE, SWEEP_GRID, chunk_size=2, progress=False,
-                           out_dir=str(tmp_path_factory.mktemp("sweep")))
-    finally:
-        jax.monitoring.unregister_event_duration_listener(on_duration)
+    with counting_compiles() as compiles, pytest.MonkeyPatch.context() as mp:
+        mp.setattr(sweep_module, "save", recording_save)
+        # chunk_size=2: each compiled call vmaps 2 jobs, the same program as the CLI's 2-seed
+        # sweep.
+        result = sweep(BASE, SWEEP_GRID, chunk_size=2, progress=False,
+                       out_dir=str(tmp_path_factory.mktemp("sweep")))
     return result, saves, compiles
 
 
@@ -171,6 +181,25 @@ def test_same_seed_is_bit_identical(base_run, base_again, other_run):
     assert not trees_equal(base_run.params["policy"], other_run.params["policy"])
     assert not np.array_equal(base_run.metrics["policy_loss"], other_run.metrics["policy_loss"])
 
+
+
+def test_train_again_with_the_same_static_settings_compiles_nothing(monkeypatch):
+    """train() keeps its compiled programs: another seed and learning rate compile nothing at all
+    and give exactly what a freshly compiled program gives."""
+    monkeypatch.setattr(train_module, "_PROGRAMS", {})
+    with counting_compiles() as first:
+        train(BASE.replace(seed=2), progress=False)
+    other = BASE.replace(seed=3, learning_rate=1e-3)
+    with counting_compiles() as again:
+        reused = train(other, progress=False)
+    assert first["jit(init)"] == first["jit(run_segment)"] == 1, first
+    assert not again, again
+    assert reused.compile_seconds == 0
+    monkeypatch.setattr(train_module, "_PROGRAMS", {})
+    fresh = train(other, progress=False)
+    assert fresh.compile_seconds > 0
+    assert_metrics_equal(reused.metrics, fresh.metrics)
+    assert_trees_equal(reused.params, fresh.params)
 
 # --- (b) sweep == train ------------------------------------------------------------------------
 @pytest.mark.parametrize("seed, lr, which", [(0, 3e-4, "base_run"), (1, 1e-3, "other_run")])
@@ -279,7 +308,7 @@ def test_metrics_follow_the_schedules(base_run):
     assert np.all(m["episode_length"][first:] <= EPISODE_STEPS)
     assert np.all(m["episode_length"][first:] > 0)
     assert base_run.final_return == float(m["episode_return"][-1])
-    assert base_run.compile_seconds > 0 and base_run.wall_seconds > 0
+    assert base_run.wall_seconds > base_run.compile_seconds >= 0   # 0: reused (see above)
 
 
 # --- (e) behaviour cloning ---------------------------------------------------------------------

@@ -9,6 +9,7 @@ prints as one line and turns into exit code 2.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import time
@@ -502,6 +503,66 @@ def cmd_eval(args) -> int:
     return 0
 
 
+# --- bench -----------------------------------------------------------------------------------
+def _add_bench(sub) -> None:
+    p = sub.add_parser("bench", help="measure physics and training throughput (table, JSON, plot)",
+                       description="Physics and PPO training env steps/s per env x backend x "
+                                   "batch, compile time cold and from the persistent cache, a "
+                                   "vmapped sweep against one job of the same batch, and native "
+                                   "MuJoCo alone as the CPU anchor (walkerjax.bench). Writes "
+                                   "bench.json, bench.md and bench.png to --out.")
+    p.add_argument("--envs", nargs="+", default=["passive_walker"], metavar="ENV")
+    p.add_argument("--backends", nargs="+", default=["auto"],
+                   choices=("auto", "jax", "warp", "mujoco"),
+                   help="physics backends (default: auto, the one training would pick here)")
+    p.add_argument("--batches", nargs="+", type=int, default=[256], metavar="N",
+                   help="envs per measurement")
+    p.add_argument("--jobs", type=int, default=4,
+                   help="seeds of the sweep row (batch / jobs envs each; 1: no sweep row)")
+    p.add_argument("--iterations", type=int, default=10, help="training iterations per run")
+    p.add_argument("--rollout-length", type=int, default=32)
+    p.add_argument("--physics-steps", type=int, default=100, help="control steps per physics call")
+    p.add_argument("--set", dest="overrides", nargs="+", default=[], metavar="KEY=VALUE",
+                   help="TrainConfig fields of the training rows (default: arch=tiny epochs=4 "
+                        "minibatches=8)")
+    p.add_argument("--no-cached-run", action="store_true",
+                   help="skip the second training run that times the compile from the cache")
+    p.add_argument("--no-native", action="store_true", help="skip the mujoco.rollout rows")
+    p.add_argument("--out", default="bench", help="directory for bench.json, bench.md, bench.png")
+    p.set_defaults(func=cmd_bench)
+
+
+def cmd_bench(args) -> int:
+    for name in args.envs:
+        check_env_name(name)
+    for flag in ("batches", "jobs", "iterations", "rollout_length", "physics_steps"):
+        for v in (getattr(args, flag) if flag == "batches" else [getattr(args, flag)]):
+            _check_positive("--" + flag.replace("_", "-"), v)
+    if args.iterations < 2:
+        raise UsageError("--iterations must be >= 2: the first of two segments holds the warm-up")
+    out = check_out_dir(args.out)
+    from walkerjax import bench
+    from walkerjax.config_io import apply_overrides
+    recipe = apply_overrides(bench.RECIPE, args.overrides).validate()
+    partial = out / "bench.partial.jsonl"
+    partial.unlink(missing_ok=True)
+
+    def save_partial(row):      # a cut run keeps what it measured
+        out.mkdir(parents=True, exist_ok=True)
+        with partial.open("a") as f:
+            f.write(json.dumps(row, default=float) + "\n")
+
+    result = bench.run(args.envs, args.backends, args.batches, rollout_length=args.rollout_length,
+                       iterations=args.iterations, jobs=args.jobs,
+                       physics_steps=args.physics_steps, recipe=recipe,
+                       cached_run=not args.no_cached_run, native=not args.no_native, log=log, on_row=save_partial)
+    paths = bench.write_report(result, out)
+    partial.unlink(missing_ok=True)
+    print(bench.markdown(result))
+    log(f"wrote {', '.join(str(p) for p in paths)}")
+    return 0
+
+
 # --- envs ------------------------------------------------------------------------------------
 def _add_envs(sub) -> None:
     p = sub.add_parser("envs", help="list the registered environments")
@@ -517,7 +578,8 @@ def cmd_envs(args) -> int:
 
 # --- entry point -----------------------------------------------------------------------------
 # One adder per subcommand: it builds the subparser and sets ``func``.
-COMMANDS: list[Callable[[Any], None]] = [_add_train, _add_sweep, _add_eval, _add_expert, _add_envs]
+COMMANDS: list[Callable[[Any], None]] = [_add_train, _add_sweep, _add_eval, _add_expert, _add_bench,
+                                          _add_envs]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -30,7 +30,8 @@ class TrainResult:
     names to per-iteration numpy arrays (``env_steps`` as int64, ``episode_return`` in raw reward,
     losses, ...); ``bc_metrics`` the behaviour-cloning
     curves and held-out R^2 when BC ran. ``compile_seconds`` is the ahead-of-time compile time of
-    the init and segment programs; ``steps_per_second`` the steady-state env steps per second
+    the init and segment programs (0 when an earlier ``train`` call in this process with the same
+    static settings compiled them); ``steps_per_second`` the steady-state env steps per second
     (segments after the first, wall clock, compile excluded). With ``config.eval_every``,
     ``evals`` lists the evaluations during training and ``best_params`` is the best of them
     (:mod:`walkerjax.best_on_eval`); ``params`` stays the final policy.
@@ -57,10 +58,26 @@ class TrainResult:
         return float(r[-1]) if r is not None and len(r) else float("nan")
 
 
-def _compile(fn, *args, name: str = "program", log: Callable[[str], None] | None = None,
-             heartbeat_s: float = 30.0):
-    """Ahead-of-time compile of ``jax.jit(fn)`` for ``args``; with ``log``, a line when it starts,
-    one every ``heartbeat_s`` seconds while it lasts, and one with its time when done."""
+# Compiled init / segment programs of this process, by name, static configuration and argument
+# types: ``train`` called again with the same static settings (another seed, other numeric
+# hyperparameters) compiles nothing. An entry keeps its Program alive: a compiled program may call
+# back into its env (native MuJoCo, Warp), which must outlive it.
+_PROGRAMS: dict = {}
+_MAX_PROGRAMS = 8
+
+
+def _compile(program: Program, fn, *args, name: str = "program",
+             log: Callable[[str], None] | None = None, heartbeat_s: float = 30.0):
+    """Ahead-of-time compile of ``jax.jit(fn)`` for ``args``, or the compiled program of an earlier
+    call with the same ``program`` static key and argument types (then 0 s). With ``log``, a line
+    when a compile starts, one every ``heartbeat_s`` seconds while it lasts, one with its time."""
+    key = (name, program.config.static_key(), jax.tree.structure(args),
+           tuple(jax.typeof(x) for x in jax.tree.leaves(args)))
+    if key in _PROGRAMS:
+        _PROGRAMS[key] = _PROGRAMS.pop(key)          # most recently used last
+        if log:
+            log(f"reusing the compiled {name} (same static configuration)")
+        return _PROGRAMS[key][1], 0.0
     t = time.perf_counter()
     stop = threading.Event()
     if log:
@@ -78,7 +95,15 @@ def _compile(fn, *args, name: str = "program", log: Callable[[str], None] | None
     dt = time.perf_counter() - t
     if log:
         log(f"compiling the {name}: done in {dt:.1f} s")
+    if len(_PROGRAMS) >= _MAX_PROGRAMS:
+        _PROGRAMS.pop(next(iter(_PROGRAMS)))
+    _PROGRAMS[key] = (program, compiled)
     return compiled, dt
+
+
+def clear_compiled() -> None:
+    """Forgets the compiled programs ``train`` keeps (to time a compile again, or free memory)."""
+    _PROGRAMS.clear()
 
 
 def _stderr_log(msg: str) -> None:
@@ -90,7 +115,8 @@ def train(config: TrainConfig, *, progress: bool | None = None,
           log: Callable[[str], None] | None = None) -> TrainResult:
     """Trains one job; see :class:`walkerjax.TrainConfig` for the knobs.
 
-    The whole loop is one compiled program run in ``config.segments`` calls; between calls it
+    The whole loop is one compiled program run in ``config.segments`` calls (compiled once per
+    process for each static configuration: another seed or numeric hyperparameter reuses it); between calls it
     reports progress (a line per segment on stderr when ``progress``; default: on when the run has
     more than one segment), calls ``callback(info_dict)``, writes an orbax checkpoint and, with
     ``resume=True``, continues from the last checkpoint in ``config.out_dir``. With
@@ -129,7 +155,7 @@ def _train(program: Program, tracker: loggers.Logger, t_start: float, *, progres
         save_run(c, None, out)
         write_json(out / "run_info.json", info_at_start)
 
-    init, t_init = _compile(program.init, key, hp, start, log=log,
+    init, t_init = _compile(program, program.init, key, hp, start, log=log,
                             name="init program" + (" (with behaviour cloning)"
                                                    if c.bc_init or c.algo == "bc" else ""))
     state, bc_metrics = init(key, hp, start)
@@ -138,7 +164,7 @@ def _train(program: Program, tracker: loggers.Logger, t_start: float, *, progres
         return _finish(program, state, {}, jax.device_get(bc_metrics), t_init, float("nan"),
                        t_start, out)
 
-    segment, t_seg = _compile(program.run_segment, state, hp, log=log,
+    segment, t_seg = _compile(program, program.run_segment, state, hp, log=log,
                               name=f"training segment ({program.iterations_per_segment} iterations)")
     start_segment = 0
     history: list[dict] = []

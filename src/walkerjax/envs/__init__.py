@@ -68,6 +68,11 @@ def has_expert(name: str) -> bool:
     return callable(getattr(_REGISTRY[name][0], "expert_action", None))
 
 
+def supports_native(name: str) -> bool:
+    """Whether env ``name`` can run on native C MuJoCo (``backend="mujoco"``)."""
+    return bool(getattr(_REGISTRY[name][0], "supports_native", False))
+
+
 def resolve_backend(name: str, backend: str = "auto", **options) -> str:
     """The physics backend ``backend="auto"`` stands for with env ``name`` and its ``options``
     (any other value is returned as it is): MuJoCo Warp where JAX runs on a GPU and
