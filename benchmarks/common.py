@@ -4,30 +4,13 @@ from __future__ import annotations
 
 import json
 import os
-import statistics
 import sys
-import time
 from pathlib import Path
-
-import jax
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
+from walkerjax.bench import compile_and_time  # noqa: E402,F401  (re-exported for the scripts)
 from walkerjax.reporting import run_info  # noqa: E402
-
-
-def compile_and_time(fn, *args, repeats: int = 5):
-    """(compiled, compile_seconds, median_run_seconds, all_run_seconds); the first run is a warm-up."""
-    t = time.perf_counter()
-    compiled = jax.jit(fn).lower(*args).compile()
-    compile_s = time.perf_counter() - t
-    jax.block_until_ready(compiled(*args))
-    runs = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        jax.block_until_ready(compiled(*args))
-        runs.append(time.perf_counter() - t)
-    return compiled, compile_s, statistics.median(runs), runs
 
 
 def out_dir() -> Path:

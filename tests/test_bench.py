@@ -12,8 +12,8 @@ from walkerjax.cli import main
 
 ARGS = ["bench", "--envs", "passive_walker", "--backends", "mujoco", "warp", "--batches", "8",
         "--jobs", "2", "--iterations", "2", "--rollout-length", "8", "--physics-steps", "10",
-        "--no-cached-run", "--set", "epochs=2", "minibatches=2", "policy_hidden=[16,16]",
-        "value_hidden=[16,16]"]
+        "--no-cached-run", "--no-brax", "--set", "epochs=2", "minibatches=2",
+        "policy_hidden=[16,16]", "value_hidden=[16,16]"]
 
 
 @pytest.fixture(scope="module")

@@ -23,17 +23,11 @@ from brax.training.agents.ppo import train as ppo  # noqa: E402
 import walkerjax.envs as we  # noqa: E402
 
 
-def _device_put_replicated(x, devices):
-    """jax.device_put_replicated (gone from newer jax), which brax 0.14.2's trainers call: ``x``
-    with a new leading axis, one copy per device (``jax.pmap`` spreads it over them)."""
-    return jax.tree.map(lambda a: jax.device_put(
-        jnp.broadcast_to(a, (len(devices),) + jnp.shape(a)), devices[0]), x)
-
-
 @pytest.fixture
 def brax_on_this_jax(monkeypatch):
     if not hasattr(jax, "device_put_replicated"):
-        monkeypatch.setattr(jax, "device_put_replicated", _device_put_replicated, raising=False)
+        monkeypatch.setattr(jax, "device_put_replicated", we._device_put_replicated,
+                            raising=False)
 
 
 def _small_networks():

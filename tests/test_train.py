@@ -209,10 +209,17 @@ def test_sweep_rows_match_single_runs(sweep_result, seed, lr, which, request):
     j = _job(sweep_result, policy_hidden=(16, 16), seed=seed, learning_rate=lr)
     m, row = sweep_result.metrics[j], sweep_result.rows[j]
     assert sweep_result.configs[j].static_key() == single.config.static_key()
-    for k in ("episode_return", "episode_length", "policy_loss", "value_loss", "approx_kl",
-              "rollout_reward", "learning_rate", "imitation_weight"):
+    for k in ("episode_return", "episode_length", "rollout_reward", "learning_rate",
+              "imitation_weight"):
         assert m[k].shape == (ITERS,), k
         np.testing.assert_allclose(m[k], single.metrics[k], rtol=1e-4, atol=1e-6, err_msg=k)
+    # batched and single matmuls round differently, and the updates carry it on: on one 2-core
+    # machine the losses of iterations 4-16 differed by up to 9e-4 relative (value loss) and
+    # 4e-6 absolute (policy loss, a mean of +-advantages near 0, on losses of 1e-3..1e-2)
+    for k in ("policy_loss", "value_loss", "approx_kl"):
+        scale = np.abs(single.metrics[k]).max()
+        np.testing.assert_allclose(m[k], single.metrics[k], rtol=3e-3, atol=3e-3 * scale,
+                                   err_msg=k)
     np.testing.assert_array_equal(m["env_steps"], single.metrics["env_steps"])
     assert row["env_steps"] == single.metrics["env_steps"][-1] == BASE.iterations * BASE.batch_size
     assert math.isclose(row["final_return"], single.final_return, rel_tol=1e-4, abs_tol=1e-6)

@@ -9,6 +9,7 @@ For each env x backend x batch it measures, with compile time apart from the ste
   time (1 - train / physics);
 * **sweep** (``jobs`` > 1): ``jobs`` seeds of ``batch / jobs`` envs in one vmapped program
   against one job of ``batch`` envs, whose ratio is what a sweep costs over one big job;
+* **brax ppo** (when ``brax`` is installed): Brax's PPO on the same env, batch and recipe;
 * **native**: C MuJoCo alone (``mujoco.rollout``, every CPU thread, zero controls) on the env's
   model, the CPU anchor, for envs whose model is fixed (the passive walker and go1).
 
@@ -37,8 +38,9 @@ from walkerjax.reporting import run_info
 NATIVE_ENVS = ("passive_walker", "go1")      # a fixed model: mujoco.rollout can step it as it is
 
 
-def timed(fn, *args, repeats: int = 3) -> tuple[float, float]:
-    """(compile seconds, median seconds of ``repeats`` runs after a warm-up) of ``jax.jit(fn)``."""
+def compile_and_time(fn, *args, repeats: int = 3):
+    """(compiled, compile seconds, median seconds, all run seconds) of ``jax.jit(fn)`` on
+    ``args``: an ahead-of-time compile, a warm-up run, then ``repeats`` timed runs."""
     t = time.perf_counter()
     compiled = jax.jit(fn).lower(*args).compile()
     compile_s = time.perf_counter() - t
@@ -48,7 +50,7 @@ def timed(fn, *args, repeats: int = 3) -> tuple[float, float]:
         t = time.perf_counter()
         jax.block_until_ready(compiled(*args))
         runs.append(time.perf_counter() - t)
-    return compile_s, statistics.median(runs)
+    return compiled, compile_s, statistics.median(runs), runs
 
 
 def physics_rate(env_name: str, backend: str, batch: int, steps: int, repeats: int = 3,
@@ -66,7 +68,8 @@ def physics_rate(env_name: str, backend: str, batch: int, steps: int, repeats: i
                             length=steps)
         return s.obs
 
-    compile_s, run_s = timed(run, jax.random.split(jax.random.PRNGKey(0), batch), repeats=repeats)
+    _, compile_s, run_s, _ = compile_and_time(run, jax.random.split(jax.random.PRNGKey(0), batch),
+                                              repeats=repeats)
     return {"env_steps_per_s": batch * steps / run_s,
             "physics_steps_per_s": batch * steps * env.unwrapped.n_substeps / run_s,
             "compile_s": compile_s}
@@ -106,6 +109,39 @@ def train_rate(config: TrainConfig, jobs: int = 1) -> dict:
     return {"env_steps_per_s": r.steps_per_second, "compile_s": r.compile_seconds}
 
 
+def brax_ppo_rate(config: TrainConfig, iterations: int) -> dict:
+    """Brax's PPO (``brax.training.agents.ppo.train``) on the env of ``config`` with its backend,
+    envs, rollout length, epochs, minibatches, networks, learning rate, entropy cost, discount and
+    observation normalisation, for ``iterations`` of its batches in 2 epochs between evaluations:
+    the steady-state env steps/s of the second epoch (Brax's ``training/sps``; the first holds the
+    compile) and the wall seconds of the whole call."""
+    import functools
+
+    from brax.training.agents.ppo import networks as ppo_networks
+    from brax.training.agents.ppo import train as ppo
+
+    from walkerjax.envs import brax_env, brax_on_this_jax
+    brax_on_this_jax()
+    c = config
+    policy_hidden, value_hidden = c.networks
+    options = dict(c.env_overrides, backend=c.backend)
+    rates: list[float] = []
+    t = time.perf_counter()
+    ppo.train(environment=brax_env(c.env, **options),
+              num_timesteps=c.num_envs * c.rollout_length * iterations,
+              episode_length=make_env(c.env, **options).episode_length, num_envs=c.num_envs,
+              num_eval_envs=min(c.num_envs, 128), num_evals=3, unroll_length=c.rollout_length,
+              batch_size=c.num_envs // c.minibatches, num_minibatches=c.minibatches,
+              num_updates_per_batch=c.epochs, learning_rate=c.learning_rate,
+              entropy_cost=c.ent_coef, discounting=c.gamma, gae_lambda=c.gae_lambda,
+              clipping_epsilon=c.clip_eps, normalize_observations=c.normalize_obs, seed=c.seed,
+              network_factory=functools.partial(ppo_networks.make_ppo_networks,
+                                                policy_hidden_layer_sizes=tuple(policy_hidden),
+                                                value_hidden_layer_sizes=tuple(value_hidden)),
+              progress_fn=lambda step, m: rates.append(float(m.get("training/sps", np.nan))))
+    return {"env_steps_per_s": rates[-1], "wall_s": time.perf_counter() - t}
+
+
 # The training rows' recipe unless one is given: PPO, tiny networks, 4 epochs x 8 minibatches.
 RECIPE = TrainConfig(arch="tiny", epochs=4, minibatches=8)
 
@@ -123,14 +159,20 @@ def _unavailable(env_name: str, backend: str) -> str | None:
 def run(envs: Sequence[str] = ("passive_walker",), backends: Sequence[str] = ("auto",),
         batches: Sequence[int] = (256,), *, rollout_length: int = 32, iterations: int = 10,
         jobs: int = 4, physics_steps: int = 100, recipe: TrainConfig = RECIPE,
-        cached_run: bool = True, native: bool = True, log: Callable[[str], None] | None = print,
+        cached_run: bool = True, native: bool = True, brax: bool | None = None, log: Callable[[str], None] | None = print,
         on_row: Callable[[dict], None] | None = None) -> dict:
     """The whole table as ``{"rows": [...], "settings": ..., "run_info": ...}``; ``on_row`` sees
     each row as it is measured (to save partial results). Training rows run ``recipe`` with the
     row's env, backend and batch, for ``iterations`` iterations in 2 segments (the first is the
     warm-up); with ``cached_run`` a second run times the compile from the persistent cache (the
-    native backend's programs call back into Python, which that cache cannot store)."""
+    native backend's programs call back into Python, which that cache cannot store). With
+    ``brax`` (default: when it is installed) a row for Brax's PPO on the same env and recipe
+    (:func:`brax_ppo_rate`; not on Warp, whose worlds are sized for one batch)."""
+    import importlib.util
+
     from walkerjax.train import clear_compiled
+    if brax is None:
+        brax = importlib.util.find_spec("brax") is not None
     rows: list[dict] = []
 
     def add(row: dict) -> None:
@@ -164,6 +206,10 @@ def run(envs: Sequence[str] = ("passive_walker",), backends: Sequence[str] = ("a
                      "compile_s": cold["compile_s"],
                      **({"compile_cached_s": cached["compile_s"]} if cached_run else {}),
                      "learner_share": 1.0 - steady / rows[-1]["env_steps_per_s"]})
+                if brax and backend != "warp" and batch % recipe.minibatches == 0:
+                    row = brax_ppo_rate(cfg, iterations)
+                    add({**base, "kind": "brax ppo", **row,
+                         "walkerjax_speedup": steady / row["env_steps_per_s"]})
                 if jobs > 1 and batch % jobs == 0:
                     swept = train_rate(cfg.replace(num_envs=batch // jobs), jobs)
                     add({**base, "kind": "sweep", "jobs": jobs, **swept,
@@ -174,7 +220,7 @@ def run(envs: Sequence[str] = ("passive_walker",), backends: Sequence[str] = ("a
                      **native_rate(env_name, batch, physics_steps)})
     return {"rows": rows, "settings": {"rollout_length": rollout_length, "iterations": iterations,
                                        "jobs": jobs, "physics_steps": physics_steps,
-                                       "cached_run": cached_run,
+                                       "cached_run": cached_run, "brax": brax,
                                        "recipe": recipe.to_dict()}, "run_info": run_info()}
 
 
@@ -203,9 +249,14 @@ def _cells(row: dict) -> list[str]:
     def num(key, fmt):
         return fmt.format(row[key]) if key in row else ""
     kind = row["kind"] + (f" ({row['jobs']} jobs)" if "jobs" in row else "")
-    note = row.get("unavailable") or (f"{row['vs_one_job']:.2f}x one job of the same batch"
-                                      if "vs_one_job" in row else
-                                      (f"{row['threads']} threads" if "threads" in row else ""))
+    if "unavailable" in row:
+        note = row["unavailable"]
+    elif "vs_one_job" in row:
+        note = f"{row['vs_one_job']:.2f}x one job of the same batch"
+    elif "walkerjax_speedup" in row:
+        note = f"walkerjax trains {row['walkerjax_speedup']:.2f}x faster"
+    else:
+        note = f"{row['threads']} threads" if "threads" in row else ""
     return [row["env"], row["backend"], str(row["batch"]), kind,
             num("env_steps_per_s", "{:,.0f}"), num("physics_steps_per_s", "{:,.0f}"),
             num("compile_s", "{:.1f}"), num("compile_cached_s", "{:.1f}"),

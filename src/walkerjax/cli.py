@@ -528,6 +528,8 @@ def _add_bench(sub) -> None:
     p.add_argument("--no-cached-run", action="store_true",
                    help="skip the second training run that times the compile from the cache")
     p.add_argument("--no-native", action="store_true", help="skip the mujoco.rollout rows")
+    p.add_argument("--no-brax", action="store_true",
+                   help="skip the rows of Brax's PPO (measured when brax is installed)")
     p.add_argument("--out", default="bench", help="directory for bench.json, bench.md, bench.png")
     p.set_defaults(func=cmd_bench)
 
@@ -555,7 +557,8 @@ def cmd_bench(args) -> int:
     result = bench.run(args.envs, args.backends, args.batches, rollout_length=args.rollout_length,
                        iterations=args.iterations, jobs=args.jobs,
                        physics_steps=args.physics_steps, recipe=recipe,
-                       cached_run=not args.no_cached_run, native=not args.no_native, log=log, on_row=save_partial)
+                       cached_run=not args.no_cached_run, native=not args.no_native,
+                       brax=False if args.no_brax else None, log=log, on_row=save_partial)
     paths = bench.write_report(result, out)
     partial.unlink(missing_ok=True)
     print(bench.markdown(result))

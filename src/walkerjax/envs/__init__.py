@@ -141,6 +141,20 @@ def brax_env(name: str, **overrides) -> Env:
     return make_env(name, auto_reset=False, **overrides).unwrapped
 
 
+def _device_put_replicated(x, devices):
+    """``jax.device_put_replicated`` as brax 0.14.2's trainers use it: ``x`` with a new leading
+    axis, one copy per device (``jax.pmap`` spreads it over them)."""
+    return jax.tree.map(lambda a: jax.device_put(
+        jax.numpy.broadcast_to(a, (len(devices),) + jax.numpy.shape(a)), devices[0]), x)
+
+
+def brax_on_this_jax() -> None:
+    """Gives ``jax`` the ``device_put_replicated`` that brax 0.14.2's trainers call and newer jax
+    removed (a no-op where jax still has it)."""
+    if not hasattr(jax, "device_put_replicated"):
+        jax.device_put_replicated = _device_put_replicated
+
+
 def _register_builtin() -> None:
     from walkerjax.envs.passive_walker import PassiveWalker
     register("passive_walker", PassiveWalker, 10.0)
