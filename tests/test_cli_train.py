@@ -17,7 +17,7 @@ import jax
 import numpy as np
 import pytest
 
-from walkerjax.cli import main
+from walkerjax.cli import _best_row, main
 from walkerjax.config import TrainConfig
 from walkerjax.config_io import from_dict
 
@@ -212,7 +212,8 @@ def test_sweep_writes_rows_table_and_plot(tmp_path, capsys):
     out = tmp_path / "sweep"
     assert main(["sweep", "passive_walker", "--set", *SET, "--grid", "seed=0,1",
                  "--out", str(out)]) == 0
-    progress = [ln for ln in capsys.readouterr().err.splitlines() if "steps/s" in ln]
+    cap = capsys.readouterr()
+    progress = [ln for ln in cap.err.splitlines() if "steps/s" in ln]
     assert len(progress) == 2                                   # one line per segment
     assert all(len(ln.split("by job:")[1].split()) == 2 for ln in progress)   # both jobs' returns
     for name in ("sweep.csv", "sweep.json", "sweep.png"):
@@ -228,6 +229,16 @@ def test_sweep_writes_rows_table_and_plot(tmp_path, capsys):
         assert float(r["final_return"]) == j["final_return"]
     assert from_dict({k: v for k, v in meta["base_config"].items()}).static_key() == \
         TrainConfig(**TINY).static_key()
+    best = max(meta["rows"], key=lambda r: r["final_return"])
+    assert f"seed={best['seed']}" in next(ln for ln in cap.out.splitlines() if "best job" in ln)
+
+
+def test_sweep_best_job_skips_jobs_without_a_finished_episode():
+    nan = float("nan")
+    rows = [{"seed": 0, "final_return": nan}, {"seed": 1, "final_return": 2.0},
+            {"seed": 2, "final_return": 5.0}, {"seed": 3, "final_return": nan}]
+    assert _best_row(rows, "final_return")["seed"] == 2    # max() would keep the leading NaN
+    assert _best_row([rows[0], rows[3]], "final_return") is None
 
 
 # --- usage errors: one line, exit code 2, nothing compiled -------------------------------------

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
@@ -423,20 +424,27 @@ def cmd_sweep(args) -> int:
         log(f"eval_every={cfg.eval_every} is for train runs; the sweep reports final returns")
     res = sweep(cfg.replace(out_dir=None, logger="none", eval_every=0), grid, devices=devices,
                 chunk_size=args.chunk_size, out_dir=cfg.out_dir, time_limit_s=args.time_limit)
-    if cfg.algo == "bc":   # no env steps; R^2, unlike the loss, compares across bc_loss choices
-        best = max(res.rows, key=lambda r: r["bc_test_r2"])
-        score = [("best BC test R^2", f"{best['bc_test_r2']:.3f}"),
-                 ("its BC test loss", f"{best['final_bc_test_loss']:.4g}")]
+    metric = "bc_test_r2" if cfg.algo == "bc" else "final_return"  # R^2 compares across bc_loss
+    best = _best_row(res.rows, metric)
+    if cfg.algo == "bc":   # no env steps
+        score = [("best BC test R^2", f"{best[metric]:.3f}" if best else "nan"),
+                 ("its BC test loss", f"{best['final_bc_test_loss']:.4g}" if best else "nan")]
     else:
-        best = max(res.rows, key=lambda r: r["final_return"])
         score = [("env steps/s (all jobs)", f"{res.steps_per_second:,.0f}"),
-                 ("best final return", f"{best['final_return']:.3f}")]
+                 ("best final return", f"{best[metric]:.3f}" if best else "nan")]
     print_table(f"sweep: {n_jobs} jobs in {res.programs} compiled program(s)", [
         ("compile + cloning [s]" if cfg.algo == "bc" else "compile [s]",
          f"{res.compile_seconds:.1f}"), ("wall [s]", f"{res.wall_seconds:.1f}"),
-        ("best job", ", ".join(f"{k}={best[k]}" for k in grid)), *score])
+        ("best job", ", ".join(f"{k}={best[k]}" for k in grid) if best else
+         f"none (no job has a finite {metric}: no episode ended yet?)"), *score])
     log(f"wrote {cfg.out_dir}/sweep.csv, sweep.json, sweep.png")
     return 0
+
+
+def _best_row(rows: list[dict], metric: str) -> dict | None:
+    """The row with the largest finite ``metric`` (NaN: no episode ended yet), or None."""
+    finite = [r for r in rows if math.isfinite(r[metric])]
+    return max(finite, key=lambda r: r[metric]) if finite else None
 
 
 def _add_eval(sub) -> None:
