@@ -11,7 +11,8 @@ train_mod = importlib.import_module("walkerjax.train")     # the package exports
 
 def test_compile_logs_start_heartbeat_and_time(monkeypatch):
     monkeypatch.setattr(train_mod, "_PROGRAMS", {})
-    program = types.SimpleNamespace(config=types.SimpleNamespace(static_key=lambda: ("toy",)))
+    program = types.SimpleNamespace(config=types.SimpleNamespace(static_key=lambda: ("toy",),
+                                                                 env="passive_walker"))
 
     class SlowJit:
         def __init__(self, fn):
@@ -37,3 +38,30 @@ def test_compile_logs_start_heartbeat_and_time(monkeypatch):
     assert lines[-1] == "reusing the compiled toy program (same static configuration)"
     monkeypatch.setattr(train_mod.jax, "jit", None)   # a compile would now fail
     assert train_mod._compile(program, lambda x: x, 3.0, name="toy program")[0] == "compiled"
+
+
+def test_a_name_registered_again_is_compiled_again(monkeypatch):
+    """A program compiled for one registration of an env name never serves a later one."""
+    import walkerjax.envs as we
+    monkeypatch.setattr(train_mod, "_PROGRAMS", {})
+    monkeypatch.setattr(we, "_REGISTRY", {})
+    monkeypatch.setattr(we, "_GENERATION", {})
+    compiles = []
+
+    class CountingJit:
+        def __init__(self, fn):
+            self.fn = fn
+
+        def lower(self, *args):
+            compiles.append(self.fn)
+            return types.SimpleNamespace(compile=lambda: f"compiled {len(compiles)}")
+
+    monkeypatch.setattr(train_mod.jax, "jit", CountingJit)
+    program = types.SimpleNamespace(config=types.SimpleNamespace(static_key=lambda: ("toy",),
+                                                                 env="toy"))
+    we.register("toy", object, 1.0)
+    assert train_mod._compile(program, abs, 1.0)[0] == "compiled 1"
+    assert train_mod._compile(program, abs, 1.0)[0] == "compiled 1"      # reused
+    we.register("toy", object, 2.0)                                      # another env, same name
+    assert train_mod._compile(program, abs, 1.0)[0] == "compiled 2"
+    assert len(compiles) == 2

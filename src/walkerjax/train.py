@@ -17,6 +17,7 @@ from walkerjax import checkpoint as ckpt, loggers, normalization
 from walkerjax.best_on_eval import BestOnEval
 from walkerjax.config import ConfigError, TrainConfig
 from walkerjax.config_io import read_mapping
+from walkerjax.envs import registration
 from walkerjax.reporting import ProgressPrinter, run_info, write_json, write_metrics_csv
 from walkerjax.training import Program, TrainState
 
@@ -58,10 +59,11 @@ class TrainResult:
         return float(r[-1]) if r is not None and len(r) else float("nan")
 
 
-# Compiled init / segment programs of this process, by name, static configuration and argument
-# types: ``train`` called again with the same static settings (another seed, other numeric
-# hyperparameters) compiles nothing. An entry keeps its Program alive: a compiled program may call
-# back into its env (native MuJoCo, Warp), which must outlive it.
+# Compiled init / segment programs of this process, by name, static configuration, the env's
+# registration (a name registered again is another env) and argument types: ``train`` called
+# again with the same static settings (another seed, other numeric hyperparameters) compiles
+# nothing. An entry keeps its Program alive: a compiled program may call back into its env
+# (native MuJoCo, Warp), which must outlive it.
 _PROGRAMS: dict = {}
 _MAX_PROGRAMS = 8
 
@@ -71,7 +73,8 @@ def _compile(program: Program, fn, *args, name: str = "program",
     """Ahead-of-time compile of ``jax.jit(fn)`` for ``args``, or the compiled program of an earlier
     call with the same ``program`` static key and argument types (then 0 s). With ``log``, a line
     when a compile starts, one every ``heartbeat_s`` seconds while it lasts, one with its time."""
-    key = (name, program.config.static_key(), jax.tree.structure(args),
+    c = program.config
+    key = (name, c.static_key(), registration(c.env), jax.tree.structure(args),
            tuple(jax.typeof(x) for x in jax.tree.leaves(args)))
     if key in _PROGRAMS:
         _PROGRAMS[key] = _PROGRAMS.pop(key)          # most recently used last

@@ -17,6 +17,7 @@ from walkerjax.envs.wrappers import (AutoResetWrapper, EpisodeWrapper, VmapWrapp
 # name -> (constructor, default episode length in seconds or None, default constructor options)
 _REGISTRY: dict[str, tuple[Callable[..., Any], float | None, dict]] = {}
 _OBJECTS: dict[int, tuple[str, Any]] = {}   # id(env object) -> (its name, the object, kept alive)
+_GENERATION: dict[str, int] = {}            # name -> times registered (see registration)
 
 
 def register(name: str, ctor: Callable[..., Any], episode_seconds: float | None,
@@ -28,6 +29,13 @@ def register(name: str, ctor: Callable[..., Any], episode_seconds: float | None,
     and ``episode_seconds=None`` then takes the env's own episode length. A ``ctor`` without a
     ``backend`` parameter builds an env with its own physics: ``backend`` must stay ``"jax"``."""
     _REGISTRY[name] = (ctor, episode_seconds, dict(defaults or {}))
+    _GENERATION[name] = _GENERATION.get(name, 0) + 1
+
+
+def registration(name: str) -> int:
+    """How many times ``name`` has been registered in this process: a program compiled for one
+    registration must not serve the env a later ``register(name, ...)`` put in its place."""
+    return _GENERATION.get(name, 0)
 
 
 def is_env_object(env: Any) -> bool:
