@@ -14,8 +14,9 @@ For each env x backend x batch it measures, with compile time apart from the ste
   model, the CPU anchor, for envs whose model is fixed (the passive walker and go1).
 
 A backend the machine cannot run (Warp without ``mujoco_warp``; on a CPU it runs on Warp's CPU
-device, slowly; native MuJoCo for an env without it) is recorded with the reason instead of a number. :func:`write_report` writes
-``bench.json``, ``bench.md`` (the table) and ``bench.png`` (env steps/s per row).
+device, slowly; native MuJoCo for an env without it) is recorded with the reason instead of a
+number. :func:`write_report` writes ``bench.json``, ``bench.md`` (the table) and ``bench.png``
+(env steps/s per row).
 """
 
 from __future__ import annotations
@@ -100,8 +101,8 @@ def native_rate(env_name: str, batch: int, steps: int) -> dict:
 
 
 def train_rate(config: TrainConfig, jobs: int = 1) -> dict:
-    """Steady-state env steps/s over all jobs and compile seconds of one run of ``config`` (``jobs``
-    seeds vmapped in one sweep when above 1)."""
+    """Steady-state env steps/s over all jobs and compile seconds of one run of ``config``
+    (``jobs`` seeds vmapped in one sweep when above 1)."""
     from walkerjax.sweep import sweep
     from walkerjax.train import train
     r = (train(config, progress=False) if jobs == 1 else
@@ -159,7 +160,8 @@ def _unavailable(env_name: str, backend: str) -> str | None:
 def run(envs: Sequence[str] = ("passive_walker",), backends: Sequence[str] = ("auto",),
         batches: Sequence[int] = (256,), *, rollout_length: int = 32, iterations: int = 10,
         jobs: int = 4, physics_steps: int = 100, recipe: TrainConfig = RECIPE,
-        cached_run: bool = True, native: bool = True, brax: bool | None = None, log: Callable[[str], None] | None = print,
+        cached_run: bool = True, native: bool = True, brax: bool | None = None,
+        log: Callable[[str], None] | None = print,
         on_row: Callable[[dict], None] | None = None) -> dict:
     """The whole table as ``{"rows": [...], "settings": ..., "run_info": ...}``; ``on_row`` sees
     each row as it is measured (to save partial results). Training rows run ``recipe`` with the
@@ -278,7 +280,7 @@ def markdown(result: dict) -> str:
 
 
 def write_report(result: dict, out: str | Path) -> list[Path]:
-    """``bench.json``, ``bench.md`` and ``bench.png`` (horizontal bars of env steps/s) in ``out``."""
+    """``bench.json``, ``bench.md`` and ``bench.png`` (bars of env steps/s) in ``out``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / "bench.json", out / "bench.md", out / "bench.png"]

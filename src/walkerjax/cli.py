@@ -589,8 +589,8 @@ def cmd_envs(args) -> int:
 
 # --- entry point -----------------------------------------------------------------------------
 # One adder per subcommand: it builds the subparser and sets ``func``.
-COMMANDS: list[Callable[[Any], None]] = [_add_train, _add_sweep, _add_eval, _add_expert, _add_bench,
-                                          _add_envs]
+COMMANDS: list[Callable[[Any], None]] = [_add_train, _add_sweep, _add_eval, _add_expert,
+                                          _add_bench, _add_envs]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -119,9 +119,9 @@ def train(config: TrainConfig, *, progress: bool | None = None,
     """Trains one job; see :class:`walkerjax.TrainConfig` for the knobs.
 
     The whole loop is one compiled program run in ``config.segments`` calls (compiled once per
-    process for each static configuration: another seed or numeric hyperparameter reuses it); between calls it
-    reports progress (a line per segment on stderr when ``progress``; default: on when the run has
-    more than one segment), calls ``callback(info_dict)``, writes an orbax checkpoint and, with
+    process for each static configuration: another seed or numeric hyperparameter reuses it);
+    between calls it reports progress (a line per segment on stderr when ``progress``; default: on
+    when the run has more than one segment), calls ``callback(info_dict)``, writes an orbax checkpoint and, with
     ``resume=True``, continues from the last checkpoint in ``config.out_dir``. With
     ``config.init_from`` the run starts from that run's params (:func:`load_warm_start`).
 
