@@ -290,12 +290,17 @@ def write_report(result: dict, out: str | Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     rows = [r for r in result["rows"] if "env_steps_per_s" in r]
+    rates = [r["env_steps_per_s"] for r in rows]
+    kinds = list(dict.fromkeys(r["kind"] for r in rows))
+    colors = {k: plt.cm.tab10(i) for i, k in enumerate(kinds)}
     fig, ax = plt.subplots(figsize=(8, 0.35 * len(rows) + 1.2))
     labels = [" ".join(_cells(r)[:4]) for r in rows]
-    ax.barh(range(len(rows)), [r["env_steps_per_s"] for r in rows], color="tab:blue")
+    ax.barh(range(len(rows)), rates, color=[colors[r["kind"]] for r in rows])
     ax.set_yticks(range(len(rows)), labels, fontsize=8)
     ax.invert_yaxis()
-    ax.set_xscale("log")
+    if rates and max(rates) > 50 * min(rates):     # bars then start at a tenth of the smallest
+        ax.set_xscale("log")
+        ax.set_xlim(left=min(rates) / 10)
     ax.set_xlabel("env steps/s (control steps)")
     ax.set_title(f"walkerjax bench: {result['run_info'].get('device', '')}", fontsize=9)
     fig.tight_layout()
