@@ -21,18 +21,9 @@ import jax
 from common import table, write
 
 import walkerjax as wj
-from walkerjax.bench import physics_rate
+from walkerjax.bench import physics_rate, train_rate
 from walkerjax.config_io import apply_overrides, load_config
 from walkerjax.train import clear_compiled
-
-
-def timed_run(cfg: wj.TrainConfig, seeds: int) -> tuple[float, float]:
-    """(steady-state env steps/s over all jobs, compile seconds) of one training run."""
-    if seeds == 1:
-        r = wj.train(cfg, progress=False)
-    else:
-        r = wj.sweep(cfg, {"seed": list(range(seeds))}, progress=False)
-    return r.steps_per_second, r.compile_seconds
 
 
 def main():
@@ -60,10 +51,12 @@ def main():
         cfg = base.replace(num_envs=n, rollout_length=args.rollout_length, checkpoint=False,
                            total_steps=n * args.rollout_length * args.iterations,
                            segments=max(2, args.iterations // 5))
-        cold, compile_cold = timed_run(cfg, args.seeds)
+        first = train_rate(cfg, args.seeds)
         clear_compiled()                     # the second run compiles again, from the disk cache
-        warm, compile_cached = (cold, float("nan")) if args.no_cached_run else \
-            timed_run(cfg, args.seeds)
+        again = first if args.no_cached_run else train_rate(cfg, args.seeds)
+        cold, compile_cold = first["env_steps_per_s"], first["compile_s"]
+        warm = again["env_steps_per_s"]
+        compile_cached = float("nan") if args.no_cached_run else again["compile_s"]
         phys = physics_rate(cfg.env, cfg.backend, n * args.seeds, args.rollout_length * 5,
                             **dict(cfg.env_overrides))["env_steps_per_s"]
         frac = 1.0 - warm / phys

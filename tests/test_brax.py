@@ -24,10 +24,8 @@ import walkerjax.envs as we  # noqa: E402
 
 
 @pytest.fixture
-def brax_on_this_jax(monkeypatch):
-    if not hasattr(jax, "device_put_replicated"):
-        monkeypatch.setattr(jax, "device_put_replicated", we._device_put_replicated,
-                            raising=False)
+def brax_on_this_jax():
+    we.brax_on_this_jax()
 
 
 def _small_networks():

@@ -11,7 +11,7 @@ For each env x backend x batch it measures, with compile time apart from the ste
   against one job of ``batch`` envs, whose ratio is what a sweep costs over one big job;
 * **brax ppo** (when ``brax`` is installed): Brax's PPO on the same env, batch and recipe;
 * **native**: C MuJoCo alone (``mujoco.rollout``, every CPU thread, zero controls) on the env's
-  model, the CPU anchor, for envs whose model is fixed (the passive walker and go1).
+  model, the CPU anchor, for envs whose model is fixed (not BipedalWalker's per-step motors).
 
 A backend the machine cannot run (Warp without ``mujoco_warp``; on a CPU it runs on Warp's CPU
 device, slowly; native MuJoCo for an env without it) is recorded with the reason instead of a
@@ -21,6 +21,7 @@ number. :func:`write_report` writes ``bench.json``, ``bench.md`` (the table) and
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import statistics
@@ -35,9 +36,6 @@ import numpy as np
 from walkerjax.config import TrainConfig
 from walkerjax.envs import make_env, resolve_backend, step_batch, supports_native
 from walkerjax.reporting import run_info
-
-NATIVE_ENVS = ("passive_walker", "go1")      # a fixed model: mujoco.rollout can step it as it is
-
 
 def compile_and_time(fn, *args, repeats: int = 3):
     """(compiled, compile seconds, median seconds, all run seconds) of ``jax.jit(fn)`` on
@@ -78,11 +76,18 @@ def physics_rate(env_name: str, backend: str, batch: int, steps: int, repeats: i
 
 def native_rate(env_name: str, batch: int, steps: int) -> dict:
     """C MuJoCo alone: ``mujoco.rollout`` of ``batch`` copies of the env's model from its default
-    state with zero controls, on every CPU thread."""
+    state with zero controls, on every CPU thread; ``{"unavailable": why}`` for an env without
+    native physics or one whose model changes per env and step (one model alone is no anchor)."""
+    why = _unavailable(env_name, "mujoco")
+    env = None if why else make_env(env_name)
+    if env is not None and env.unwrapped.native_model_fields:
+        why = (f"{env_name} changes {', '.join(env.unwrapped.native_model_fields)} per env and "
+               "step: one model stepped alone is no anchor")
+    if why:
+        return {"unavailable": why}
     import mujoco
     from mujoco import rollout
 
-    env = make_env(env_name)
     m, substeps = env.mj_model, env.unwrapped.n_substeps
     nthread = os.cpu_count() or 1
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -149,7 +154,6 @@ RECIPE = TrainConfig(arch="tiny", epochs=4, minibatches=8)
 
 def _unavailable(env_name: str, backend: str) -> str | None:
     """Why ``backend`` cannot run ``env_name`` here, or None."""
-    import importlib.util
     if backend == "warp" and importlib.util.find_spec("mujoco_warp") is None:
         return "mujoco_warp is not installed (pip install mujoco-warp warp-lang)"
     if backend == "mujoco" and not supports_native(env_name):
@@ -170,8 +174,6 @@ def run(envs: Sequence[str] = ("passive_walker",), backends: Sequence[str] = ("a
     native backend's programs call back into Python, which that cache cannot store). With
     ``brax`` (default: when it is installed) a row for Brax's PPO on the same env and recipe
     (:func:`brax_ppo_rate`; not on Warp, whose worlds are sized for one batch)."""
-    import importlib.util
-
     from walkerjax.train import clear_compiled
     if brax is None:
         brax = importlib.util.find_spec("brax") is not None
@@ -216,7 +218,7 @@ def run(envs: Sequence[str] = ("passive_walker",), backends: Sequence[str] = ("a
                     swept = train_rate(cfg.replace(num_envs=batch // jobs), jobs)
                     add({**base, "kind": "sweep", "jobs": jobs, **swept,
                          "vs_one_job": swept["env_steps_per_s"] / steady})
-        if native and env_name in NATIVE_ENVS:
+        if native:
             for batch in batches:
                 add({"env": env_name, "backend": "native", "batch": batch, "kind": "native",
                      **native_rate(env_name, batch, physics_steps)})

@@ -545,9 +545,11 @@ def _add_bench(sub) -> None:
 def cmd_bench(args) -> int:
     for name in args.envs:
         check_env_name(name)
-    for flag in ("batches", "jobs", "iterations", "rollout_length", "physics_steps"):
-        for v in (getattr(args, flag) if flag == "batches" else [getattr(args, flag)]):
-            _check_positive("--" + flag.replace("_", "-"), v)
+    for batch in args.batches:
+        _check_positive("--batches", batch)
+    _check_positive("--jobs", args.jobs)
+    _check_positive("--rollout-length", args.rollout_length)
+    _check_positive("--physics-steps", args.physics_steps)
     if args.iterations < 2:
         raise UsageError("--iterations must be >= 2: the first of two segments holds the warm-up")
     out = check_out_dir(args.out)
