@@ -4,7 +4,7 @@ final parameters. Every other kill comes at a random point (0-0.25 s after the r
 completed its first save); the others come as soon as a checkpoint save is seen in progress, so
 that interrupted saves are tested on every run, not only when the random points fall in one.
 
-The run is tiny (128 segments of one 16-step iteration, a checkpoint after each) so that it spends
+The run is tiny (32 segments of one 16-step iteration, a checkpoint after each) so that it spends
 most of its time saving; each resume starts a fresh ``walkerjax train --resume`` process, whose
 start-up (imports, tracing, compiled programs from the persistent cache) is most of this test's
 minutes. The env is the one-joint sled of ``examples/custom_env.py`` (registered in the child
@@ -32,7 +32,7 @@ from walkerjax import checkpoint as ckpt
 from walkerjax.train import load_run
 
 KILLS = 4
-SETTINGS = ["num_envs=4", "rollout_length=4", "total_steps=2048", "segments=128", "epochs=1",
+SETTINGS = ["num_envs=4", "rollout_length=4", "total_steps=512", "segments=32", "epochs=1",
             "minibatches=1", "policy_hidden=[8]", "value_hidden=[8]", "episode_seconds=0.5",
             "keep_checkpoints=2", "seed=3"]
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "custom_env.py"

@@ -140,6 +140,7 @@ def sweep_saves(tmp_path_factory):
 
     with counting_compiles() as compiles, pytest.MonkeyPatch.context() as mp:
         mp.setattr(sweep_module, "save", recording_save)
+        mp.setattr(train_module, "_PROGRAMS", {})   # none from earlier tests of this process
         # chunk_size=2: each compiled call vmaps 2 jobs, the same program as the CLI's 2-seed
         # sweep.
         result = sweep(BASE, SWEEP_GRID, chunk_size=2, progress=False,
@@ -254,6 +255,25 @@ def test_static_axis_gives_one_program_per_static_config(sweep_saves):
     big = sweep_result.metrics[_job(sweep_result, policy_hidden=(16, 16), seed=0, learning_rate=1e-3)]
     small = sweep_result.metrics[_job(sweep_result, policy_hidden=(8,), seed=0, learning_rate=1e-3)]
     assert not np.allclose(big["policy_loss"], small["policy_loss"])
+
+
+def test_sweep_again_with_the_same_static_settings_compiles_nothing(monkeypatch):
+    """A second sweep of the same static configuration (other seeds and learning rates) reuses
+    the first one's compiled programs, with the results of a fresh compile, bit for bit."""
+    monkeypatch.setattr(train_module, "_PROGRAMS", {})
+    small = BASE.replace(policy_hidden=(8,))
+    sweep(small, {"seed": [0, 1]}, progress=False)
+    grid = {"seed": [4, 5], "learning_rate": [1e-3]}
+    with counting_compiles() as again:
+        reused = sweep(small, grid, progress=False)
+    assert not again, again
+    monkeypatch.setattr(train_module, "_PROGRAMS", {})
+    with counting_compiles() as fresh_compiles:
+        fresh = sweep(small, grid, progress=False)
+    assert fresh_compiles["jit(init)"] == fresh_compiles["jit(run_segment)"] == 1, fresh_compiles
+    assert reused.rows == fresh.rows
+    for a, b in zip(reused.metrics, fresh.metrics, strict=True):
+        assert_metrics_equal(a, b)
 
 
 def test_sweep_saves_each_chunks_jobs_as_they_finish(sweep_saves):

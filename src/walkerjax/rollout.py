@@ -58,16 +58,21 @@ def rollout(program, ts):
         trunc = nxt.info["truncation"]
         tr = Transition(
             obs=obs, raw_obs=env_state.obs, raw_action=raw, log_prob=logp,
-            value=jax.vmap(value)(obs),
-            next_value=jax.vmap(value)(norm(nxt.info["terminal_obs"])),
+            value=None, next_value=None,
             reward=nxt.reward, termination=nxt.done * (1.0 - trunc), done=nxt.done,
             expert_action=expert_action, completed=nxt.info["completed"],
             nonfinite=nxt.info["nonfinite"])
-        return nxt, tr
+        return nxt, (tr, norm(nxt.info["terminal_obs"]))
 
     key, k_roll = jax.random.split(ts.key)
-    env_state, traj = jax.lax.scan(body, ts.env_state, jax.random.split(k_roll, c.rollout_length))
-    return ts._replace(env_state=env_state, key=key), traj
+    env_state, (traj, next_obs) = jax.lax.scan(body, ts.env_state,
+                                               jax.random.split(k_roll, c.rollout_length))
+    # The value net needs no env step: one pass over every observation and next observation of
+    # the rollout, after it, instead of two small ones inside each step.
+    both = jnp.stack([traj.obs, next_obs])
+    values = jax.vmap(value)(both.reshape(-1, both.shape[-1])).reshape(both.shape[:3])
+    return ts._replace(env_state=env_state, key=key), traj._replace(value=values[0],
+                                                                    next_value=values[1])
 
 
 def episode_stats(previous: dict, traj: Transition) -> dict:

@@ -2,7 +2,9 @@
 
 Grid axes over numeric hyperparameters (``walkerjax.config.NUMERIC_FIELDS``) and ``seed`` are
 vmapped inside one compiled program; axes over static fields (architecture, num_envs, ...) give one
-compiled program per distinct static configuration.
+compiled program per distinct static configuration. The compiled programs stay with the process
+(:func:`walkerjax.train.compile_once`): a later sweep of the same static configuration, with other
+seeds or numeric values, compiles nothing.
 
 With several devices (``devices``, default: all local devices) the vmapped job axis is split over
 a one-axis :class:`jax.sharding.Mesh` (axis ``"jobs"``) with :func:`jax.shard_map`: every device
@@ -32,7 +34,7 @@ from walkerjax.config import NUMERIC_FIELDS, ConfigError, HParams, TrainConfig
 from walkerjax.config_io import from_dict
 from walkerjax.envs.wrappers import JOB_AXIS
 from walkerjax.reporting import ProgressPrinter, run_info, write_json
-from walkerjax.train import load_warm_start
+from walkerjax.train import compile_once, load_warm_start
 from walkerjax.training import Program
 
 FINAL_KEYS = {"final_return": "episode_return", "final_distance": "episode_distance",
@@ -279,6 +281,7 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
         # MuJoCo Warp's shared buffers hold every world of a device's jobs
         worlds = -(-min(size, len(idx)) // n_dev) * first.num_envs
         program = Program(first, warp_worlds=worlds)
+        where = (tuple(d.id for d in mesh.devices.flat), worlds)   # what else the programs depend on
         backends.add(program.backend)
         init_fn = _init_program(program, mesh)
         warm = _put(load_warm_start(program), mesh, PartitionSpec())   # shared by all jobs
@@ -292,7 +295,8 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
             t = time.perf_counter()
             bc_only = program.config.algo == "bc"
             if padded not in compiled:
-                init = init_fn.lower(keys, hps, warm).compile()
+                init, _ = compile_once(program, init_fn, keys, hps, warm, name="sweep init",
+                                       extra=where)
                 state, bc = init(keys, hps, warm)
                 compiled[padded] = [init, None, shared_leaves(state), jax.tree.structure(state)]
             else:
@@ -301,8 +305,9 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
             per_job, common = _split(state, shared)
             common = [x[0] for x in common]            # the first job's copy serves all jobs
             if seg is None and not bc_only:
-                seg = compiled[padded][1] = _segment_program(program, mesh, treedef, shared).lower(
-                    per_job, common, hps).compile()
+                seg, _ = compile_once(program, _segment_program(program, mesh, treedef, shared),
+                                      per_job, common, hps, name="sweep segment", extra=where)
+                compiled[padded][1] = seg
             compile_s += time.perf_counter() - t
             c0 = program.config
             if bc_only:      # behaviour cloning happens inside init: its metrics are the job's

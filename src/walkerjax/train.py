@@ -59,23 +59,25 @@ class TrainResult:
         return float(r[-1]) if r is not None and len(r) else float("nan")
 
 
-# Compiled init / segment programs of this process, by name, static configuration, the env's
-# registration (a name registered again is another env) and argument types: ``train`` called
-# again with the same static settings (another seed, other numeric hyperparameters) compiles
+# Compiled init / segment programs of this process (``train``'s and ``sweep``'s), by name, static
+# configuration, the env's registration (a name registered again is another env), argument types
+# and the caller's extra key (a sweep's devices and Warp worlds): ``train`` or ``sweep`` called
+# again with the same static settings (other seeds, other numeric hyperparameters) compiles
 # nothing. An entry keeps its Program alive: a compiled program may call back into its env
 # (native MuJoCo, Warp), which must outlive it.
 _PROGRAMS: dict = {}
 _MAX_PROGRAMS = 8
 
 
-def _compile(program: Program, fn, *args, name: str = "program",
-             log: Callable[[str], None] | None = None, heartbeat_s: float = 30.0):
-    """Ahead-of-time compile of ``jax.jit(fn)`` for ``args``, or the compiled program of an earlier
-    call with the same ``program`` static key and argument types (then 0 s). With ``log``, a line
-    when a compile starts, one every ``heartbeat_s`` seconds while it lasts, one with its time."""
+def compile_once(program: Program, fn, *args, name: str = "program", extra: tuple = (),
+                 log: Callable[[str], None] | None = None, heartbeat_s: float = 30.0):
+    """(compiled, seconds): an ahead-of-time compile of ``jax.jit(fn)`` for ``args``, or the
+    compiled program of an earlier call with the same ``name``, ``program`` static key, argument
+    types and ``extra`` (then 0 s). With ``log``, a line when a compile starts, one every
+    ``heartbeat_s`` seconds while it lasts, one with its time."""
     c = program.config
     key = (name, c.static_key(), registration(c.env), jax.tree.structure(args),
-           tuple(jax.typeof(x) for x in jax.tree.leaves(args)))
+           tuple(jax.typeof(x) for x in jax.tree.leaves(args)), extra)
     if key in _PROGRAMS:
         _PROGRAMS[key] = _PROGRAMS.pop(key)          # most recently used last
         if log:
@@ -105,7 +107,7 @@ def _compile(program: Program, fn, *args, name: str = "program",
 
 
 def clear_compiled() -> None:
-    """Forgets the compiled programs ``train`` keeps (to time a compile again, or free memory)."""
+    """Forgets the compiled programs ``train`` and ``sweep`` keep (to time a compile again, or free memory)."""
     _PROGRAMS.clear()
 
 
@@ -158,17 +160,18 @@ def _train(program: Program, tracker: loggers.Logger, t_start: float, *, progres
         save_run(c, None, out)
         write_json(out / "run_info.json", info_at_start)
 
-    init, t_init = _compile(program, program.init, key, hp, start, log=log,
-                            name="init program" + (" (with behaviour cloning)"
-                                                   if c.bc_init or c.algo == "bc" else ""))
+    init, t_init = compile_once(program, program.init, key, hp, start, log=log,
+                                name="init program" + (" (with behaviour cloning)"
+                                                       if c.bc_init or c.algo == "bc" else ""))
     state, bc_metrics = init(key, hp, start)
     if c.algo == "bc":
         tracker.start(c, info_at_start, {})
         return _finish(program, state, {}, jax.device_get(bc_metrics), t_init, float("nan"),
                        t_start, out)
 
-    segment, t_seg = _compile(program, program.run_segment, state, hp, log=log,
-                              name=f"training segment ({program.iterations_per_segment} iterations)")
+    segment, t_seg = compile_once(program, program.run_segment, state, hp, log=log,
+                                  name=f"training segment ({program.iterations_per_segment} "
+                                       "iterations)")
     start_segment = 0
     history: list[dict] = []
     if resume and out and ckpt.latest(out) is not None:

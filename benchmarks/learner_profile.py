@@ -1,0 +1,105 @@
+"""Where one PPO training iteration spends its time: physics, acting, and the learner's update.
+
+Three programs on the same env, backend, batch and recipe, each compiled apart and timed as the
+median of several runs of ``iterations`` iterations:
+
+* **physics**: ``rollout_length`` auto-reset env steps driven by the env's expert (no network);
+* **rollout**: :func:`walkerjax.rollout.rollout` (policy sampling and the value passes on top of
+  the physics);
+* **iteration**: :meth:`walkerjax.training.Program.iteration` (rollout, reward normalisation, GAE,
+  the ``epochs`` x ``minibatches`` update, observation statistics).
+
+The differences are the acting cost (rollout - physics) and the update cost (iteration - rollout)
+per iteration. Prints a table and writes ``learner_profile.json`` under ``$OUT`` (default
+``benchmarks/results``).
+
+    python benchmarks/learner_profile.py --env passive_walker --backends mujoco jax --batches 256
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import jax
+from common import compile_and_time, table, write
+
+from walkerjax.bench import RECIPE
+from walkerjax.config_io import apply_overrides
+from walkerjax.envs import step_batch
+from walkerjax.rollout import rollout
+from walkerjax.training import Program
+
+
+def breakdown(config, iterations: int, repeats: int) -> dict:
+    """Seconds per iteration of the physics, the rollout and the whole iteration of ``config``."""
+    program = Program(config)
+    hp = config.hparams()
+    ts, _ = jax.jit(program.init)(jax.random.PRNGKey(config.seed), hp)
+    env = program.env
+    expert = jax.vmap(env.unwrapped.expert_action)
+
+    def physics(ts):
+        def one(s, _):
+            s, _ = jax.lax.scan(lambda s, _: (step_batch(env, s, expert(s)), None), s, None,
+                                length=config.rollout_length)
+            return s, None
+        return jax.lax.scan(one, ts.env_state, None, length=iterations)[0].obs
+
+    def acting(ts):
+        return jax.lax.scan(lambda t, _: (rollout(program, t)[0], None), ts, None,
+                            length=iterations)[0].env_state.obs
+
+    def whole(ts):
+        return jax.lax.scan(lambda t, _: (program.iteration(t, hp)[0], None), ts, None,
+                            length=iterations)[0].policy
+
+    out = {}
+    for name, fn in (("physics", physics), ("rollout", acting), ("iteration", whole)):
+        _, compile_s, run_s, runs = compile_and_time(fn, ts, repeats=repeats)
+        out[name] = {"s_per_iteration": run_s / iterations, "compile_s": compile_s,
+                     "runs_s": runs}
+    per = {k: v["s_per_iteration"] for k, v in out.items()}
+    steps = config.num_envs * config.rollout_length
+    out["acting_s"] = per["rollout"] - per["physics"]
+    out["update_s"] = per["iteration"] - per["rollout"]
+    out["train_env_steps_per_s"] = steps / per["iteration"]
+    out["physics_env_steps_per_s"] = steps / per["physics"]
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--env", default="passive_walker")
+    ap.add_argument("--backends", nargs="+", default=["auto"])
+    ap.add_argument("--batches", nargs="+", type=int, default=[256])
+    ap.add_argument("--rollout-length", type=int, default=32)
+    ap.add_argument("--iterations", type=int, default=4)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
+                    help="recipe fields (default: tiny networks, 4 epochs x 8 minibatches)")
+    ap.add_argument("--name", default="learner_profile")
+    args = ap.parse_args()
+    recipe = apply_overrides(RECIPE, args.set).validate()
+    rows, results = [], []
+    for backend in args.backends:
+        for batch in args.batches:
+            cfg = recipe.replace(env=args.env, backend=backend, num_envs=batch,
+                                 rollout_length=args.rollout_length, checkpoint=False)
+            r = breakdown(cfg, args.iterations, args.repeats)
+            per = {k: r[k]["s_per_iteration"] for k in ("physics", "rollout", "iteration")}
+            results.append({"env": args.env, "backend": backend, "batch": batch, **r})
+            rows.append([backend, batch, per["physics"] * 1e3, r["acting_s"] * 1e3,
+                         r["update_s"] * 1e3, per["iteration"] * 1e3,
+                         f"{r['update_s'] / per['iteration']:.0%}",
+                         r["train_env_steps_per_s"], r["physics_env_steps_per_s"]])
+            table(f"{args.env}: ms per training iteration ({args.rollout_length} steps x batch)",
+                  ["backend", "batch", "physics", "acting", "update", "iteration",
+                   "update share", "train steps/s", "physics steps/s"], rows)
+            write(args.name, {"settings": {"env": args.env, "rollout_length": args.rollout_length,
+                                           "iterations": args.iterations,
+                                           "recipe": recipe.to_dict()},
+                              "rows": results})
+
+
+if __name__ == "__main__":
+    main()
