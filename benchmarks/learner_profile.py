@@ -1,7 +1,7 @@
 """Where one PPO training iteration spends its time: physics, acting, and the learner's update.
 
 Three programs on the same env, backend, batch and recipe, each compiled apart and timed as the
-median of several runs of ``iterations`` iterations:
+median of ``repeats`` runs of ``iterations`` iterations:
 
 * **physics**: ``rollout_length`` auto-reset env steps driven by the env's expert (no network);
 * **rollout**: :func:`walkerjax.rollout.rollout` (policy sampling and the value passes on top of
@@ -9,8 +9,14 @@ median of several runs of ``iterations`` iterations:
 * **iteration**: :meth:`walkerjax.training.Program.iteration` (rollout, reward normalisation, GAE,
   the ``epochs`` x ``minibatches`` update, observation statistics).
 
+The timed runs of the three alternate, so a slow spell of a shared machine hits all of them.
+
 The differences are the acting cost (rollout - physics) and the update cost (iteration - rollout)
-per iteration. Prints a table and writes ``learner_profile.json`` under ``$OUT`` (default
+per iteration. The physics row is driven by the expert, the rollout by the policy's sampled
+actions: on MJX, whose constraint solver iterates until it converges (up to its cap), exploratory
+actions can make the physics itself dearer, and "acting" holds that too (on the 2-core CPU the
+passive walker's MJX steps took 40 % longer under the initial policy's samples than under the
+expert, with the same random draws taken before the loop: the draws cost nothing). Prints a table and writes ``learner_profile.json`` under ``$OUT`` (default
 ``benchmarks/results``).
 
     python benchmarks/learner_profile.py --env passive_walker --backends mujoco jax --batches 256
@@ -19,9 +25,11 @@ per iteration. Prints a table and writes ``learner_profile.json`` under ``$OUT``
 from __future__ import annotations
 
 import argparse
+import statistics
+import time
 
 import jax
-from common import compile_and_time, table, write
+from common import table, write
 
 from walkerjax.bench import RECIPE
 from walkerjax.config_io import apply_overrides
@@ -53,11 +61,19 @@ def breakdown(config, iterations: int, repeats: int) -> dict:
         return jax.lax.scan(lambda t, _: (program.iteration(t, hp)[0], None), ts, None,
                             length=iterations)[0].policy
 
-    out = {}
+    programs, out = {}, {}
     for name, fn in (("physics", physics), ("rollout", acting), ("iteration", whole)):
-        _, compile_s, run_s, runs = compile_and_time(fn, ts, repeats=repeats)
-        out[name] = {"s_per_iteration": run_s / iterations, "compile_s": compile_s,
-                     "runs_s": runs}
+        t = time.perf_counter()
+        programs[name] = jax.jit(fn).lower(ts).compile()
+        out[name] = {"compile_s": time.perf_counter() - t, "runs_s": []}
+        jax.block_until_ready(programs[name](ts))                  # warm-up
+    for _ in range(repeats):        # interleaved, so a slow spell of the machine hits all three
+        for name, compiled in programs.items():
+            t = time.perf_counter()
+            jax.block_until_ready(compiled(ts))
+            out[name]["runs_s"].append(time.perf_counter() - t)
+    for v in out.values():
+        v["s_per_iteration"] = statistics.median(v["runs_s"]) / iterations
     per = {k: v["s_per_iteration"] for k, v in out.items()}
     steps = config.num_envs * config.rollout_length
     out["acting_s"] = per["rollout"] - per["physics"]
