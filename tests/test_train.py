@@ -367,14 +367,17 @@ def test_bc_init_ppo_starts_from_the_bc_policy(bc_init_run, bc_run, base_run):
 
 def test_bc_sweep_clones_each_job_without_training(bc_run):
     """algo="bc" in a sweep: each job is the behaviour cloning of its own seed and learning rate
-    (the same as ``train``), no PPO runs, and the rows carry the held-out fit."""
+    (the same as ``train`` to float rounding: the sweep clones its jobs vmapped, ``train`` one
+    alone), no PPO runs, and the rows carry the held-out fit."""
     res = sweep(BASE.replace(algo="bc"), {"seed": [0, 1], "bc_learning_rate": [1e-2, 1e-3]},
                 progress=False, keep_params=True)
     single = _job(res, seed=0, bc_learning_rate=1e-2)
     assert set(res.metrics[single]) == {"bc_train_loss", "bc_test_loss", "bc_test_r2"}
     for k, v in bc_run.bc_metrics.items():
         np.testing.assert_allclose(res.metrics[single][k], v, rtol=1e-4, atol=1e-6, err_msg=k)
-    assert_trees_equal(res.params[single]["policy"], bc_run.params["policy"])
+    for a, b in zip(_leaves(res.params[single]["policy"]), _leaves(bc_run.params["policy"]),
+                    strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)      # measured: 2.4e-7
     row = res.rows[single]
     assert "env_steps" not in row and "final_return" not in row
     assert row["final_bc_test_loss"] == pytest.approx(float(bc_run.bc_metrics["bc_test_loss"][-1]),

@@ -176,10 +176,16 @@ def _merge(treedef, shared: list[bool], per_job: list, common: list):
 def _init_program(program: Program, mesh: Mesh):
     """``init`` over a job axis: jit, on several devices ``shard_map`` over the mesh (keys and
     hyperparameters split along ``AXIS``; the warm-start params, shared by all jobs, replicated)."""
-    # Jobs are initialised one after another (lax.map) rather than vmapped: a vmapped orthogonal
-    # init is a batched QR, which deadlocks jaxlib 0.10's CPU LAPACK thread pool; init is cheap.
+    # The jobs' networks are drawn one after another (lax.map): a vmapped orthogonal init is a
+    # batched QR, which deadlocks jaxlib 0.10's CPU LAPACK thread pool. The rest of init (behaviour
+    # cloning, the env resets) is vmapped over the jobs, except on Warp, whose FFI takes one vmap
+    # level (the envs'): there the jobs are initialised one after another.
     def init(keys, hps, start):
-        return jax.lax.map(lambda a: program.init(*a, start), (keys, hps))
+        if program.backend == "warp":
+            return jax.lax.map(lambda a: program.init(*a, start), (keys, hps))
+        starts = jax.lax.map(program.fresh_params, keys) if start is None else start
+        return jax.vmap(program.init, in_axes=(0, 0, None if start is not None else 0),
+                        axis_name=JOB_AXIS)(keys, hps, starts)
 
     if mesh.devices.size > 1:
         spec = PartitionSpec(AXIS)

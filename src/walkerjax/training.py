@@ -99,6 +99,15 @@ class Program:
         return policy, ValueNet(obs, val_hidden, kv)
 
     # --- init ------------------------------------------------------------------------------------
+    def fresh_params(self, key: jax.Array) -> dict:
+        """The params (:data:`PARAM_KEYS`) that :meth:`init` starts from without a warm start:
+        networks initialised from the first of ``jax.random.split(key, 4)``, empty statistics."""
+        policy, value = (eqx.filter(m, eqx.is_array)
+                         for m in self._make_networks(jax.random.split(key, 4)[0]))
+        return {"policy": policy, "value": value,
+                "obs_stats": normalization.init(self.env.observation_size),
+                "reward_stats": normalization.init(1)}
+
     def init(self, key: jax.Array, hp: HParams, start: dict | None = None) -> tuple[TrainState, dict]:
         """Initial train state (and behaviour-cloning metrics, empty without BC).
 
@@ -107,12 +116,10 @@ class Program:
         the statistics keep updating). The optimiser, the envs and the return accumulator start
         fresh either way; the env keys are those of a fresh run with the same seed."""
         c = self.config
-        k_net, k_env, k_bc, key = jax.random.split(key, 4)
         if start is None:
-            policy, value = (eqx.filter(m, eqx.is_array) for m in self._make_networks(k_net))
-            obs_stats, reward_stats = normalization.init(self.env.observation_size), normalization.init(1)
-        else:
-            policy, value, obs_stats, reward_stats = (start[k] for k in PARAM_KEYS)
+            start = self.fresh_params(key)
+        _, k_env, k_bc, key = jax.random.split(key, 4)
+        policy, value, obs_stats, reward_stats = (start[k] for k in PARAM_KEYS)
         bc_metrics = {}
         if self.clones:
             policy, obs_stats, bc_metrics = bc.behaviour_cloning(self, k_bc, policy, hp)
