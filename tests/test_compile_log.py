@@ -23,7 +23,7 @@ def test_compile_logs_start_heartbeat_and_time(monkeypatch):
 
     monkeypatch.setattr(train_mod.jax, "jit", SlowJit)
     lines = []
-    compiled, seconds = train_mod._compile(program, lambda x: x, 1.0, name="toy program",
+    compiled, seconds = train_mod.compile_once(program, lambda x: x, 1.0, name="toy program",
                                            log=lines.append, heartbeat_s=0.1)
     assert compiled == "compiled" and seconds >= 0.35
     assert lines[0] == "compiling the toy program..."
@@ -33,11 +33,11 @@ def test_compile_logs_start_heartbeat_and_time(monkeypatch):
     time.sleep(0.25)
     assert len(lines) == n                 # the heartbeat stopped with the compile
     # the same static key and argument types again: the compiled program, nothing compiled
-    assert train_mod._compile(program, lambda x: x, 2.0, name="toy program",
+    assert train_mod.compile_once(program, lambda x: x, 2.0, name="toy program",
                               log=lines.append) == ("compiled", 0.0)
     assert lines[-1] == "reusing the compiled toy program (same static configuration)"
     monkeypatch.setattr(train_mod.jax, "jit", None)   # a compile would now fail
-    assert train_mod._compile(program, lambda x: x, 3.0, name="toy program")[0] == "compiled"
+    assert train_mod.compile_once(program, lambda x: x, 3.0, name="toy program")[0] == "compiled"
 
 
 def test_a_name_registered_again_is_compiled_again(monkeypatch):
@@ -60,8 +60,8 @@ def test_a_name_registered_again_is_compiled_again(monkeypatch):
     program = types.SimpleNamespace(config=types.SimpleNamespace(static_key=lambda: ("toy",),
                                                                  env="toy"))
     we.register("toy", object, 1.0)
-    assert train_mod._compile(program, abs, 1.0)[0] == "compiled 1"
-    assert train_mod._compile(program, abs, 1.0)[0] == "compiled 1"      # reused
+    assert train_mod.compile_once(program, abs, 1.0)[0] == "compiled 1"
+    assert train_mod.compile_once(program, abs, 1.0)[0] == "compiled 1"      # reused
     we.register("toy", object, 2.0)                                      # another env, same name
-    assert train_mod._compile(program, abs, 1.0)[0] == "compiled 2"
+    assert train_mod.compile_once(program, abs, 1.0)[0] == "compiled 2"
     assert len(compiles) == 2
