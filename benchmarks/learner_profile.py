@@ -95,12 +95,12 @@ def main() -> None:
                     help="recipe fields (default: tiny networks, 4 epochs x 8 minibatches)")
     ap.add_argument("--name", default="learner_profile")
     args = ap.parse_args()
-    recipe = apply_overrides(RECIPE, args.set).validate()
+    recipe = apply_overrides(RECIPE.replace(env=args.env, rollout_length=args.rollout_length),
+                             args.set).validate()
     rows, results = [], []
     for backend in args.backends:
         for batch in args.batches:
-            cfg = recipe.replace(env=args.env, backend=backend, num_envs=batch,
-                                 rollout_length=args.rollout_length, checkpoint=False)
+            cfg = recipe.replace(backend=backend, num_envs=batch, checkpoint=False)
             r = breakdown(cfg, args.iterations, args.repeats)
             per = {k: r[k]["s_per_iteration"] for k in ("physics", "rollout", "iteration")}
             results.append({"env": args.env, "backend": backend, "batch": batch, **r})
@@ -108,11 +108,10 @@ def main() -> None:
                          r["update_s"] * 1e3, per["iteration"] * 1e3,
                          f"{r['update_s'] / per['iteration']:.0%}",
                          r["train_env_steps_per_s"], r["physics_env_steps_per_s"]])
-            table(f"{args.env}: ms per training iteration ({args.rollout_length} steps x batch)",
+            table(f"{args.env}: ms per training iteration ({recipe.rollout_length} steps x batch)",
                   ["backend", "batch", "physics", "acting", "update", "iteration",
                    "update share", "train steps/s", "physics steps/s"], rows)
-            write(args.name, {"settings": {"env": args.env, "rollout_length": args.rollout_length,
-                                           "iterations": args.iterations,
+            write(args.name, {"settings": {"iterations": args.iterations,
                                            "recipe": recipe.to_dict()},
                               "rows": results})
 

@@ -12,7 +12,7 @@ import pytest
 
 from walkerjax import cli, reporting
 from walkerjax.cli import main
-from walkerjax.reporting import git_commit, run_info
+from walkerjax.reporting import git_commit, git_modified, run_info
 
 ROOT = Path(__file__).resolve().parents[1]
 SET = ["total_steps=1024", "num_envs=8", "rollout_length=8", "minibatches=2"]
@@ -36,15 +36,17 @@ def test_run_info_records_versions_and_the_commit():
         head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True,
                               text=True).stdout.strip()
         assert info["git_commit"] == head and len(head) == 40
+        changed = subprocess.run(["git", "-C", str(ROOT), "diff", "HEAD", "--quiet"]).returncode
+        assert info["git_modified"] is (changed == 1)
     else:
-        assert info["git_commit"] is None
+        assert info["git_commit"] is None and info["git_modified"] is None
 
 
 def test_no_git_no_commit_and_no_failure(monkeypatch):
     def no_git(*a, **k):
         raise FileNotFoundError("git")
     monkeypatch.setattr(reporting.subprocess, "run", no_git)
-    assert git_commit() is None
+    assert git_commit() is None and git_modified() is None
     assert run_info()["git_commit"] is None
 
 
@@ -52,7 +54,24 @@ def test_the_commit_of_another_repository_is_not_reported(monkeypatch):
     """walkerjax installed into a venv that lies inside some other git checkout."""
     done = subprocess.CompletedProcess([], 0, stdout=f"/elsewhere\n{'a' * 40}\n", stderr="")
     monkeypatch.setattr(reporting.subprocess, "run", lambda *a, **k: done)
-    assert git_commit() is None
+    assert git_commit() is None and git_modified() is None
+
+
+@pytest.mark.parametrize("status, modified", [("", False), (" M src/walkerjax/ppo.py\n", True)])
+def test_a_checkout_whose_tracked_files_differ_from_its_commit_says_so(monkeypatch, status,
+                                                                       modified):
+    """A copy of the working tree whose git metadata is older than its files (or uncommitted
+    edits) must not pass for the commit it names."""
+    top = Path(reporting.__file__).resolve().parents[2]
+    if not (top / "src" / "walkerjax").is_dir():
+        pytest.skip("walkerjax is not imported from a src/ layout checkout")
+
+    def fake_git(cmd, **k):
+        out = f"{top}\n{'b' * 40}\n" if "rev-parse" in cmd else status
+        return subprocess.CompletedProcess(cmd, 0, stdout=out, stderr="")
+    monkeypatch.setattr(reporting.subprocess, "run", fake_git)
+    assert git_commit() == "b" * 40
+    assert git_modified() is modified
 
 
 def _config(argv):

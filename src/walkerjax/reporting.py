@@ -34,21 +34,36 @@ def package_version(dist: str) -> str | None:
         return None
 
 
-def git_commit() -> str | None:
-    """The commit of the git checkout walkerjax is imported from (``src/walkerjax`` of a clone,
-    e.g. an editable install), or None: an installed wheel, no git, or git failing."""
-    pkg = Path(__file__).resolve().parent
+def _git(*args: str) -> str | None:
+    """The stdout of ``git args`` run in walkerjax's package folder, or None when git is missing
+    or fails."""
     try:
-        out = subprocess.run(["git", "-C", str(pkg), "rev-parse", "--show-toplevel", "HEAD"],
+        out = subprocess.run(["git", "-C", str(Path(__file__).resolve().parent), *args],
                              capture_output=True, text=True, timeout=5)
     except (OSError, subprocess.SubprocessError):
         return None
-    lines = out.stdout.split()
-    if out.returncode != 0 or len(lines) != 2:
+    return out.stdout if out.returncode == 0 else None
+
+
+def git_commit() -> str | None:
+    """The commit of the git checkout walkerjax is imported from (``src/walkerjax`` of a clone,
+    e.g. an editable install), or None: an installed wheel, no git, or git failing."""
+    lines = (_git("rev-parse", "--show-toplevel", "HEAD") or "").split()
+    if len(lines) != 2:
         return None
     top, commit = lines
     # not the commit of some other repository that a venv with walkerjax lies in
-    return commit if (Path(top) / "src" / "walkerjax").resolve() == pkg else None
+    return commit if (Path(top) / "src" / "walkerjax").resolve() == Path(__file__).resolve().parent \
+        else None
+
+
+def git_modified() -> bool | None:
+    """Whether tracked files of walkerjax's checkout differ from :func:`git_commit` (the result
+    then comes from code that commit does not hold), or None outside a checkout."""
+    if git_commit() is None:
+        return None
+    status = _git("status", "--porcelain", "--untracked-files=no")
+    return None if status is None else bool(status.strip())
 
 
 # Distributions whose versions run_info records when they are installed.
@@ -57,8 +72,8 @@ _VERSIONS = {"mujoco_mjx": "mujoco-mjx", "orbax_checkpoint": "orbax-checkpoint",
 
 
 def run_info() -> dict:
-    """Versions (walkerjax's from its package metadata, its git commit when run from a checkout,
-    and those of the dependencies that are installed), accelerator and matmul precision, the CPU
+    """Versions (walkerjax's from its package metadata, its git commit when run from a checkout
+    and whether tracked files differ from it, and those of the dependencies that are installed), accelerator and matmul precision, the CPU
     and the thread counts of the native MuJoCo backend's pools built in this process
     (``mujoco_threads``, empty when none), recorded with every result."""
     import equinox
@@ -70,6 +85,7 @@ def run_info() -> dict:
     versions = {k: v for k, dist in _VERSIONS.items() if (v := package_version(dist))}
     return {
         "walkerjax": package_version("walkerjax"), "git_commit": git_commit(),
+        "git_modified": git_modified(),
         "jax": jax.__version__, "mujoco": mujoco.__version__, "equinox": equinox.__version__,
         "optax": optax.__version__, **versions, "python": platform.python_version(),
         "backend": jax.default_backend(), "device": getattr(dev, "device_kind", str(dev)),
