@@ -1,6 +1,6 @@
 # The README's main job: BC-seeded PPO on the passive walker, small enough for 2 CPU cores.
 # Chosen to walk on every seed: with `walkerjax train --seed 0..4` every run's report
-# walks 16.7-17.0 m with no falls (README). PPO at this learning rate can still break a walking
+# walks 17.0-17.2 m with no falls (README, 2026-12-22). PPO at this learning rate can still break a walking
 # clone for a while (seeds 0 and 4) or mend a falling one (seed 1); the evaluations during training
 # (eval_every) keep the best policy. What helped against the first settings (beta decaying to 0
 # at half of 1M steps, (64, 64) policy, sigma 0.1, lr 1e-4): a constant, strong imitation term on

@@ -55,6 +55,14 @@ CASES = {
                   "TrainConfig.bc_init='ture' is invalid: must be a boolean"),
     "missing config": (["train", PW, "--config", "{tmp}/nope.yaml", "--out", "{tmp}/new"],
                        "nope.yaml: no such file"),
+    # envs of one's own: the name, and the code that registers it
+    "unknown env": (["train", "sled", "--out", "{tmp}/new"],
+                    "unknown env 'sled'; available envs: bipedal_walker, "),
+    "import no file": (["train", "sled", "--import", "{tmp}/nope.py", "--out", "{tmp}/new"],
+                       "--import {tmp}/nope.py: no such file"),
+    "import no module": (["envs", "--import", "walkerjax_nope.envs"],
+                         "--import walkerjax_nope.envs: no module 'walkerjax_nope' on the Python "
+                         "path"),
     # strict types
     "seed=1.5": (_train("--set", "seed=1.5"), "TrainConfig.seed=1.5 is invalid: must be an integer"),
     "seed<0": (_train("--set", "seed=-1"), "TrainConfig.seed=-1 is invalid"),
@@ -198,6 +206,28 @@ def test_bad_input_is_one_line_before_any_compute(case, places, nothing_compiles
     assert len(err.splitlines()) == 1, err
     assert err.startswith("walkerjax: error: "), err
     assert expected in err, err
+
+
+def test_import_registers_an_env_of_ones_own_for_every_command(tmp_path, monkeypatch, capsys):
+    """``--import FILE.py`` and ``--import MODULE`` run the code that registers an env before the
+    command looks the name up; a module whose own import fails says what it lacks."""
+    from pathlib import Path
+
+    from walkerjax import envs
+    monkeypatch.setattr(envs, "_REGISTRY", dict(envs._REGISTRY))   # the sled leaves with the test
+    example = Path(__file__).resolve().parents[1] / "examples" / "custom_env.py"
+    assert cli.main(["envs", "--import", str(example)]) == 0
+    assert "sled\n" in capsys.readouterr().out
+    (tmp_path / "my_envs.py").write_text(
+        "from walkerjax.envs import register\nimport examples_sled\n"
+        "register('sled2', examples_sled.Sled, 2.0)\n")
+    (tmp_path / "examples_sled.py").write_text(example.read_text())
+    (tmp_path / "broken_envs.py").write_text("import a_package_nobody_has\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    assert cli.main(["envs", "--import", "my_envs"]) == 0
+    assert "sled2\n" in capsys.readouterr().out
+    with pytest.raises(ModuleNotFoundError, match="a_package_nobody_has"):
+        cli.main(["envs", "--import", "broken_envs"])
 
 
 def test_refused_runs_and_sweeps_are_left_as_they_were(places, nothing_compiles, capsys):

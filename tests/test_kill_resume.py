@@ -36,14 +36,12 @@ SETTINGS = ["num_envs=4", "rollout_length=4", "total_steps=512", "segments=32", 
             "minibatches=1", "policy_hidden=[8]", "value_hidden=[8]", "episode_seconds=0.5",
             "keep_checkpoints=2", "seed=3"]
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "custom_env.py"
-# ``walkerjax <argv>`` in a process that has registered the sled first
-CLI = ("import runpy, sys; runpy.run_path(sys.argv.pop(1)); from walkerjax.cli import main; "
-       "sys.exit(main(sys.argv[1:]))")
 
 
 def _command(out: Path, *extra: str) -> list[str]:
-    return [sys.executable, "-c", CLI, str(EXAMPLE), "train", "sled", "--set", *SETTINGS,
-            "--out", str(out), "--eval-episodes", "0", "--video", "none", *extra]
+    return [sys.executable, "-m", "walkerjax", "train", "sled", "--import", str(EXAMPLE),
+            "--set", *SETTINGS, "--out", str(out), "--eval-episodes", "0", "--video", "none",
+            *extra]
 
 
 def _env() -> dict:

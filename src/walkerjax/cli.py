@@ -9,9 +9,11 @@ prints as one line and turns into exit code 2.
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import math
 import os
+import runpy
 import sys
 import time
 from pathlib import Path
@@ -47,7 +49,26 @@ def _flatten(groups) -> list[str]:
 def check_env_name(name: str) -> None:
     from walkerjax.envs import available
     if name not in available():
-        raise UsageError(f"unknown env {name!r}; available envs: {', '.join(available())}")
+        raise UsageError(f"unknown env {name!r}; available envs: {', '.join(available())} "
+                         "(an env of your own: --import the module or .py file that registers it)")
+
+
+def import_user_code(specs: Sequence[str]) -> None:
+    """Runs each ``--import`` target, so the envs it registers have names here: a ``.py`` file
+    (run as a module would be, not as ``__main__``), else a module on ``sys.path``."""
+    for spec in specs:
+        if spec.endswith(".py") or os.sep in spec:
+            if not Path(spec).is_file():
+                raise UsageError(f"--import {spec}: no such file")
+            runpy.run_path(spec)
+            continue
+        try:
+            importlib.import_module(spec)
+        except ModuleNotFoundError as e:
+            if e.name is None or not spec.startswith(e.name):
+                raise                     # the module exists; something it imports does not
+            raise UsageError(f"--import {spec}: no module {e.name!r} on the Python path; give "
+                             "an importable module name or the path of a .py file") from None
 
 
 def check_out_dir(path: str | Path, flag: str = "--out") -> Path:
@@ -604,6 +625,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     for add in COMMANDS:
         add(sub)
+    for p in sub.choices.values():
+        p.add_argument("--import", dest="imports", action="append", default=[],
+                       metavar="MODULE|FILE.py",
+                       help="import a module or run a .py file first, e.g. one that registers an "
+                            "env of your own (repeatable)")
     return parser
 
 
@@ -612,6 +638,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
+        import_user_code(args.imports)
         return int(args.func(args) or 0)
     except (UsageError, ConfigError) as e:
         msg = " ".join(str(e).split("\n")[0].split()) or type(e).__name__
