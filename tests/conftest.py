@@ -1,9 +1,16 @@
-"""Shared pytest setup: JAX's persistent compilation cache, so the MJX programs the tests compile
-(tens of seconds each on CPU) are reused across test runs."""
+"""Shared pytest setup: XLA's cheaper compiles and JAX's persistent compilation cache, so the MJX
+programs the tests compile (tens of seconds each on CPU) cost less and are reused across test runs."""
 
+import os
 from pathlib import Path
 
-import jax
+# Most XLA optimisation passes off, here and in the CLI subprocesses the tests start: the tests'
+# programs are small and compile-bound, so compiling them takes longer than running them
+# (the two slowest files take 19 % less time on 2 cores). Numbers and speed under it are not the
+# optimised program's; no test asserts a speed, and those that compare two programs compile both.
+os.environ.setdefault("JAX_DISABLE_MOST_OPTIMIZATIONS", "1")
+
+import jax  # noqa: E402  (after the flag, which jax reads when it is imported)
 
 _CACHE_DIR = Path(__file__).resolve().parents[1] / ".jax_cache"
 _CACHE_DIR.mkdir(exist_ok=True)
