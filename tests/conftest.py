@@ -6,7 +6,7 @@ from pathlib import Path
 
 # Most XLA optimisation passes off, here and in the CLI subprocesses the tests start: the tests'
 # programs are small and compile-bound, so compiling them takes longer than running them
-# (the two slowest files take 19 % less time on 2 cores). Numbers and speed under it are not the
+# (the suite: 16 min on 2 cores, 23-29 min with them on). Numbers and speed under it are not the
 # optimised program's; no test asserts a speed, and those that compare two programs compile both.
 os.environ.setdefault("JAX_DISABLE_MOST_OPTIMIZATIONS", "1")
 
