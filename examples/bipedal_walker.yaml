@@ -9,7 +9,8 @@
 # yet. gamma 0.99 with 32 steps per 65k batch only shuffled (35 after 40M steps on an H100).
 # ent_coef 1e-2 instead of 1e-3 helped one seed of three on the CPU (README "a ten times larger
 # entropy bonus"); too few seeds to change it here. init_std 1.0 made the other seeds walk but not
-# seed 2 (README "initial std 1.0"): at 5 M steps one of seeds 0-2 fails in each setting tried; the recipe walks in 5 of seeds 0-5.
+# seed 2 (README "initial std 1.0"): at 5 M steps one of seeds 0-2 fails in each setting tried;
+# the recipe walks in 5 of seeds 0-5.
 env: bipedal_walker
 algo: ppo
 total_steps: 50000000
