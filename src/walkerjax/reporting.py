@@ -34,12 +34,15 @@ def package_version(dist: str) -> str | None:
         return None
 
 
+_PKG = Path(__file__).resolve().parent      # src/walkerjax of a checkout, or site-packages/...
+
+
 def _git(*args: str) -> str | None:
     """The stdout of ``git args`` run in walkerjax's package folder, or None when git is missing
     or fails."""
     try:
-        out = subprocess.run(["git", "-C", str(Path(__file__).resolve().parent), *args],
-                             capture_output=True, text=True, timeout=5)
+        out = subprocess.run(["git", "-C", str(_PKG), *args], capture_output=True, text=True,
+                             timeout=5)
     except (OSError, subprocess.SubprocessError):
         return None
     return out.stdout if out.returncode == 0 else None
@@ -53,14 +56,14 @@ def git_commit() -> str | None:
         return None
     top, commit = lines
     # not the commit of some other repository that a venv with walkerjax lies in
-    return commit if (Path(top) / "src" / "walkerjax").resolve() == Path(__file__).resolve().parent \
-        else None
+    return commit if (Path(top) / "src" / "walkerjax").resolve() == _PKG else None
 
 
-def git_modified() -> bool | None:
-    """Whether tracked files of walkerjax's checkout differ from :func:`git_commit` (the result
-    then comes from code that commit does not hold), or None outside a checkout."""
-    if git_commit() is None:
+def git_modified(commit: str | None = None) -> bool | None:
+    """Whether tracked files of walkerjax's checkout differ from its commit (a result then comes
+    from code that commit does not hold), or None outside a checkout. ``commit``: what
+    :func:`git_commit` gave, when the caller has it already (else it is asked again)."""
+    if (commit or git_commit()) is None:
         return None
     status = _git("status", "--porcelain", "--untracked-files=no")
     return None if status is None else bool(status.strip())
@@ -73,9 +76,10 @@ _VERSIONS = {"mujoco_mjx": "mujoco-mjx", "orbax_checkpoint": "orbax-checkpoint",
 
 def run_info() -> dict:
     """Versions (walkerjax's from its package metadata, its git commit when run from a checkout
-    and whether tracked files differ from it, and those of the dependencies that are installed), accelerator and matmul precision, the CPU
-    and the thread counts of the native MuJoCo backend's pools built in this process
-    (``mujoco_threads``, empty when none), recorded with every result."""
+    and whether tracked files differ from it, and those of the dependencies that are installed),
+    accelerator and matmul precision, the CPU and the thread counts of the native MuJoCo backend's
+    pools built in this process (``mujoco_threads``, empty when none), recorded with every
+    result."""
     import equinox
     import mujoco
     import optax
@@ -83,9 +87,10 @@ def run_info() -> dict:
     from walkerjax.envs.native import available_cpus, cpu_name, threads_in_use
     dev = jax.devices()[0]
     versions = {k: v for k, dist in _VERSIONS.items() if (v := package_version(dist))}
+    commit = git_commit()
     return {
-        "walkerjax": package_version("walkerjax"), "git_commit": git_commit(),
-        "git_modified": git_modified(),
+        "walkerjax": package_version("walkerjax"), "git_commit": commit,
+        "git_modified": git_modified(commit),
         "jax": jax.__version__, "mujoco": mujoco.__version__, "equinox": equinox.__version__,
         "optax": optax.__version__, **versions, "python": platform.python_version(),
         "backend": jax.default_backend(), "device": getattr(dev, "device_kind", str(dev)),
