@@ -18,6 +18,7 @@ from pathlib import Path
 import jax
 from common import device_tag, table, write
 
+from walkerjax.sweep import EVAL_SEED_OFFSET
 from walkerjax.train import load_run
 from walkerjax.training import Program
 
@@ -49,7 +50,7 @@ def main():
         raise SystemExit("the runs must share one static configuration (network, env, backend)")
     program = Program(configs[0])
     params = [prm for _, prm in loaded]
-    seeds = [10_000 + c.seed for c in configs]
+    seeds = [EVAL_SEED_OFFSET + c.seed for c in configs]
     jobs = len(params)
     first_b, second_b, together = timed(program, params, seeds, args.episodes)
     first_1, second_1, alone = timed(program, params[:1], seeds[:1], args.episodes)

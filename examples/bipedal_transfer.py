@@ -41,7 +41,7 @@ def phase(name: str, config, grid: dict, eval_episodes: int, log,
     result = wj.sweep(config, grid, keep_params=True, progress=True, time_limit_s=time_limit_s)
     wall = time.perf_counter() - t
     t_eval = time.perf_counter()    # all jobs side by side, each on the physics it trained on
-    summaries = result.evaluate([10_000 + cfg.seed for cfg in result.configs], eval_episodes)
+    summaries = result.evaluate(episodes=eval_episodes)   # held-out courses
     log(f"{name}: evaluated {len(summaries)} jobs x {eval_episodes} episodes in "
         f"{time.perf_counter() - t_eval:.0f} s")
     rows = []

@@ -233,6 +233,25 @@ def test_sweep_writes_rows_table_and_plot(tmp_path, capsys):
     assert f"seed={best['seed']}" in next(ln for ln in cap.out.splitlines() if "best job" in ln)
 
 
+def test_sweep_eval_episodes_ranks_by_held_out_evaluation_and_keeps_the_best_run(tmp_path, capsys):
+    out = tmp_path / "sweep"
+    assert main(["sweep", "passive_walker", "--set", *SET, "--grid", "seed=0,1",
+                 "--eval-episodes", "2", "--out", str(out)]) == 0
+    cap = capsys.readouterr()
+    with open(out / "sweep.csv") as f:
+        rows = list(csv.DictReader(f))
+    best = max(rows, key=lambda r: float(r["eval_return"]))
+    assert f"seed={best['seed']}" in next(ln for ln in cap.out.splitlines() if "best job" in ln)
+    assert json.loads((out / "best_job" / "config.json").read_text())["seed"] == int(best["seed"])
+    # the saved best run, evaluated on its own by `walkerjax eval` from the same held-out seed
+    assert main(["eval", str(out / "best_job"), "--episodes", "2", "--seed",
+                 str(10_000 + int(best["seed"])), "--video", "none"]) == 0
+    alone = json.loads(next((out / "best_job" / "eval").glob("*/eval.json")).read_text())
+    for col, key in (("eval_return", "mean_return"), ("eval_distance", "mean_distance"),
+                     ("eval_fall_rate", "fall_rate")):
+        np.testing.assert_allclose(float(best[col]), alone[key], rtol=1e-4, atol=1e-4)
+
+
 def test_sweep_best_job_skips_jobs_without_a_finished_episode():
     nan = float("nan")
     rows = [{"seed": 0, "final_return": nan}, {"seed": 1, "final_return": 2.0},

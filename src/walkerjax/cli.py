@@ -384,6 +384,11 @@ def _add_sweep(sub) -> None:
     p.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
                    help="stop after the segment that passes this wall-clock budget (the jobs keep "
                         "what they learned; chunks not begun are left out)")
+    p.add_argument("--eval-episodes", type=int, default=0, metavar="N",
+                   help="evaluate every job's final policy on N deterministic episodes of held-out "
+                        "courses (reset seed 10,000 + the job's seed), add eval_* columns, rank "
+                        "by eval_return and write the best job's run directory to --out/best_job "
+                        "(default 0: rank by the last training return)")
     p.add_argument("--force", action="store_true",
                    help="overwrite the sweep.csv/json/png already in --out")
     p.set_defaults(func=cmd_sweep)
@@ -393,6 +398,7 @@ def cmd_sweep(args) -> int:
     _check_positive("--chunk-size", args.chunk_size)
     _check_positive("--devices", args.devices)
     _check_positive("--time-limit", args.time_limit, minimum=0)
+    _check_positive("--eval-episodes", args.eval_episodes, minimum=0)
     if args.out:
         check_out_dir(args.out)
     cfg, grid = _load_train_config(args)
@@ -407,8 +413,8 @@ def cmd_sweep(args) -> int:
                          "seed; pass one of them")
     if not grid:
         raise UsageError("no grid axes: pass --grid key=v1,v2 or a config file with a 'grid' mapping")
-    from walkerjax.sweep import expand_grid, sweep
-    from walkerjax.train import run_files
+    from walkerjax.sweep import expand_grid, save, sweep
+    from walkerjax.train import run_files, save_run
     try:
         jobs = expand_grid(cfg, grid)
     except ConfigError:
@@ -443,23 +449,53 @@ def cmd_sweep(args) -> int:
         log(f"logger={cfg.logger} is for train runs; the sweep writes sweep.csv and sweep.json")
     if cfg.eval_every:
         log(f"eval_every={cfg.eval_every} is for train runs; the sweep reports final returns")
+    evaluate = args.eval_episodes > 0 and cfg.algo != "bc"
+    if args.eval_episodes and not evaluate:
+        log("--eval-episodes is for PPO/TRPO sweeps; a BC sweep reports held-out R^2")
     res = sweep(cfg.replace(out_dir=None, logger="none", eval_every=0), grid, devices=devices,
-                chunk_size=args.chunk_size, out_dir=cfg.out_dir, time_limit_s=args.time_limit)
+                chunk_size=args.chunk_size, out_dir=cfg.out_dir, time_limit_s=args.time_limit,
+                keep_params=evaluate)
     metric = "bc_test_r2" if cfg.algo == "bc" else "final_return"  # R^2 compares across bc_loss
+    if evaluate:
+        metric = "eval_return"
+        _add_evaluations(res, args.eval_episodes)
+        save(res, Path(cfg.out_dir), grid)
     best = _best_row(res.rows, metric)
+    if evaluate and best is not None:
+        j = res.rows.index(best)
+        save_run(res.configs[j], res.params[j], Path(cfg.out_dir) / "best_job")
     if cfg.algo == "bc":   # no env steps
         score = [("best BC test R^2", f"{best[metric]:.3f}" if best else "nan"),
                  ("its BC test loss", f"{best['final_bc_test_loss']:.4g}" if best else "nan")]
     else:
         score = [("env steps/s (all jobs)", f"{res.steps_per_second:,.0f}"),
-                 ("best final return", f"{best[metric]:.3f}" if best else "nan")]
+                 (f"best {metric.replace('_', ' ')}", f"{best[metric]:.3f}" if best else "nan")]
+        if evaluate and best:
+            score += [("its eval distance [m]", f"{best['eval_distance']:.2f} "
+                                                f"+- {best['eval_distance_std']:.2f}"),
+                      ("its eval falls", f"{best['eval_fall_rate']:.0%}")]
     print_table(f"sweep: {n_jobs} jobs in {res.programs} compiled program(s)", [
         ("compile + cloning [s]" if cfg.algo == "bc" else "compile [s]",
          f"{res.compile_seconds:.1f}"), ("wall [s]", f"{res.wall_seconds:.1f}"),
         ("best job", ", ".join(f"{k}={best[k]}" for k in grid) if best else
          f"none (no job has a finite {metric}: no episode ended yet?)"), *score])
-    log(f"wrote {cfg.out_dir}/sweep.csv, sweep.json, sweep.png")
+    log(f"wrote {cfg.out_dir}/sweep.csv, sweep.json, sweep.png"
+        + (", best_job/ (the best job's run directory)" if evaluate and best else ""))
     return 0
+
+
+EVAL_COLUMNS = {"eval_return": "mean_return", "eval_return_std": "std_return",
+                "eval_distance": "mean_distance", "eval_distance_std": "std_distance",
+                "eval_fall_rate": "fall_rate", "eval_finish_rate": "finish_rate"}
+
+
+def _add_evaluations(res, episodes: int) -> None:
+    """Adds each job's deterministic held-out evaluation to its row (``EVAL_COLUMNS``)."""
+    log(f"evaluating {len(res.rows)} jobs x {episodes} deterministic episodes")
+    t = time.perf_counter()
+    for row, summary in zip(res.rows, res.evaluate(episodes=episodes)):
+        row.update({col: summary[key] for col, key in EVAL_COLUMNS.items() if key in summary})
+    log(f"evaluated in {time.perf_counter() - t:.0f} s")
 
 
 def _best_row(rows: list[dict], metric: str) -> dict | None:

@@ -40,6 +40,7 @@ from walkerjax.training import Program
 FINAL_KEYS = {"final_return": "episode_return", "final_distance": "episode_distance",
               "final_length": "episode_length"}
 AXIS = "jobs"                       # the mesh axis the job axis is sharded over
+EVAL_SEED_OFFSET = 10_000           # a job of seed s is evaluated from reset seed 10,000 + s
 
 
 @dataclasses.dataclass
@@ -56,14 +57,18 @@ class SweepResult:
     params: list[dict] | None = None  # per job final params (``keep_params=True``)
     physics_backends: tuple[str, ...] = ()   # what the programs ran on ("auto" resolved)
 
-    def evaluate(self, seeds: Sequence[int], episodes: int = 100, log=None) -> list[dict]:
+    def evaluate(self, seeds: Sequence[int] | None = None, episodes: int = 100,
+                 log=None) -> list[dict]:
         """Deterministic evaluation of every job's final params (``keep_params=True``), job ``j``
-        on ``episodes`` episodes from reset seed ``seeds[j]``, on the physics it trained on: one
+        on ``episodes`` episodes from reset seed ``seeds[j]`` (default: :data:`EVAL_SEED_OFFSET`
+        plus the job's training seed, courses it did not train on), on the physics it trained on: one
         compiled evaluation for all jobs of one static configuration
         (:meth:`walkerjax.training.Program.evaluate`). Returns :func:`walkerjax.evaluation.summarize`
         dicts, one per job."""
         if self.params is None:
             raise ValueError("SweepResult.evaluate needs the jobs' params: run sweep(..., keep_params=True)")
+        if seeds is None:
+            seeds = [EVAL_SEED_OFFSET + cfg.seed for cfg in self.configs]
         if len(seeds) != len(self.configs):
             raise ValueError(f"one reset seed per job: {len(self.configs)} jobs, {len(seeds)} seeds")
         groups: dict[tuple, list[int]] = {}
