@@ -72,14 +72,15 @@ def run(args, log=print) -> dict:
                                    segments=args.segments).items() if v is not None}
     shape["checkpoint"] = False
 
-    def recipe(name: str, steps: int):
-        return apply_overrides(load_config(EXAMPLES / name).replace(total_steps=steps, **shape),
+    def recipe(name: str, steps: int | None):     # None: the YAML recipe's own total_steps
+        base = load_config(EXAMPLES / name)
+        return apply_overrides(base.replace(total_steps=steps or base.total_steps, **shape),
                                args.overrides)
 
     normal = recipe("bipedal_walker.yaml", args.normal_steps)
     # From scratch, hardcore gets the normal recipe; the transfer its own (smaller lr, larger clip).
-    scratch = normal.replace(env="bipedal_walker_hardcore", total_steps=args.hardcore_steps)
     transfer = recipe("bipedal_walker_hardcore.yaml", args.hardcore_steps)
+    scratch = normal.replace(env="bipedal_walker_hardcore", total_steps=transfer.total_steps)
     rows = []
     sources = [Path(p) for p in args.transfer_from] or [out / f"normal_seed{s}" for s in args.seeds]
     deadline = None if args.time_limit is None else time.perf_counter() + args.time_limit
@@ -160,8 +161,10 @@ def main():
     p.add_argument("--num-envs", type=int, default=None, help="default: the YAML recipe's")
     p.add_argument("--rollout-length", type=int, default=None, help="default: the YAML recipe's")
     p.add_argument("--segments", type=int, default=None, help="default: the YAML recipe's")
-    p.add_argument("--normal-steps", type=int, default=50_000_000)
-    p.add_argument("--hardcore-steps", type=int, default=100_000_000)
+    p.add_argument("--normal-steps", type=int, default=None,
+                   help="env steps per normal job (default: the YAML recipe's, 8 M)")
+    p.add_argument("--hardcore-steps", type=int, default=None,
+                   help="env steps per hardcore job (default: the YAML recipe's, 100 M)")
     p.add_argument("--transfer-lrs", type=float, nargs="+", default=[1e-4, 3e-5])
     p.add_argument("--transfer-clips", type=float, nargs="+", default=[0.3, 0.4])
     p.add_argument("--eval-episodes", type=int, default=100)

@@ -2,15 +2,16 @@
 # transfer: smaller learning rate, larger clip epsilon); from scratch: --set init_from=None.
 # Same recipe as examples/bipedal_walker.yaml otherwise.
 #   walkerjax train bipedal_walker_hardcore --config examples/bipedal_walker_hardcore.yaml --out runs/bw_hardcore
-# GPU scale as written (1024 envs); on a CPU use e.g. --set num_envs=32 rollout_length=256.
+# GPU shape as written (the normal recipe's: 512 envs x 32 steps, 10 epochs x 64 minibatches);
+# on a CPU use e.g. --set num_envs=32 rollout_length=256 minibatches=32.
 env: bipedal_walker_hardcore
 init_from: runs/bw_normal
 algo: ppo
 total_steps: 100000000
-num_envs: 1024
-rollout_length: 64
-epochs: 8
-minibatches: 32
+num_envs: 512
+rollout_length: 32
+epochs: 10
+minibatches: 64
 segments: 20
 policy_hidden: [256, 256]
 value_hidden: [256, 256]

@@ -71,6 +71,8 @@ def test_defaults_validate():
     (dict(init_from=3), "init_from", "3", "run directory"),
     (dict(init_from="runs/a", bc_init=True), "init_from", "'runs/a'", "bc_init=True"),
     (dict(init_from="runs/a", algo="bc"), "init_from", "'runs/a'", "algo='bc'"),
+    (dict(freeze_obs_stats=1), "freeze_obs_stats", "1", "true, false, or None"),
+    (dict(freeze_obs_stats=True, normalize_obs=False), "freeze_obs_stats", "True", "normalize_obs=True"),
 ])
 def test_invalid_values_name_field_value_and_allowed(changes, field, value_text, allowed):
     cfg = TrainConfig(**changes)
@@ -261,7 +263,7 @@ def test_static_key_ignores_seed_numeric_and_output_fields():
     dict(num_envs=128), dict(rollout_length=16), dict(algo="trpo"), dict(lr_schedule="cosine"),
     dict(env="go1"), dict(env_overrides={"ctrl_hz": 200}), dict(episode_seconds=1.0),
     dict(bc_init=True), dict(segments=5), dict(normalize_reward=True),
-    dict(clip_schedule="linear"), dict(init_from="runs/a"),
+    dict(clip_schedule="linear"), dict(init_from="runs/a"), dict(freeze_obs_stats=False),
 ])
 def test_static_key_differs_for_static_changes(changes):
     base = TrainConfig(env_overrides={"ctrl_hz": 100})
@@ -369,6 +371,19 @@ def test_every_numeric_field_reaches_the_training_program(monkeypatch):
     policy = eqx.filter(ppo._make_networks(key)[0], eqx.is_array)
     assert _hparams_read_by(lambda k, p, h: bc.behaviour_cloning(ppo, k, p, h), key, policy, hp) \
         == {"bc_learning_rate"}
+
+
+@pytest.mark.parametrize("changes, updates", [
+    (dict(), True),                                   # from scratch: the statistics follow the rollouts
+    (dict(bc_init=True), False),                      # a cloned policy keeps the expert's scaling
+    (dict(init_from="runs/a"), False),                # a warm start keeps its source's
+    (dict(bc_init=True, freeze_obs_stats=False), True),
+    (dict(init_from="runs/a", freeze_obs_stats=False), True),
+    (dict(freeze_obs_stats=True), False),
+    (dict(normalize_obs=False), False),
+])
+def test_which_runs_update_the_observation_statistics(changes, updates):
+    assert TrainConfig(**changes).validate().updates_obs_stats is updates
 
 
 def test_networks_and_arch_override():

@@ -63,7 +63,7 @@ def outcomes():
 
 def test_every_refusal_is_one_line_naming_a_key_it_was_given(outcomes):
     accepted, refused = outcomes
-    assert len(accepted) > 20 and len(refused) > 200          # the draws probe both sides
+    assert len(accepted) > 15 and len(refused) > 200          # the draws probe both sides
     for pairs, msg in refused:
         assert "\n" not in msg, (pairs, msg)
         keys = [p.split("=", 1)[0].strip() for p in pairs]

@@ -112,8 +112,9 @@ class Program:
         """Initial train state (and behaviour-cloning metrics, empty without BC).
 
         ``start`` (a params dict with :data:`PARAM_KEYS`, from :func:`walkerjax.train.load_warm_start`)
-        is a warm start: its policy, value and normaliser statistics replace the fresh ones (and
-        the statistics keep updating). The optimiser, the envs and the return accumulator start
+        is a warm start: its policy, value and normaliser statistics replace the fresh ones (the
+        observation statistics then stay fixed unless ``freeze_obs_stats=False``:
+        :attr:`TrainConfig.updates_obs_stats`). The optimiser, the envs and the return accumulator start
         fresh either way; the env keys are those of a fresh run with the same seed."""
         c = self.config
         if start is None:
@@ -157,7 +158,7 @@ class Program:
         key, k_upd = jax.random.split(ts.key)
         lr = schedule(c.lr_schedule, hp.learning_rate, 0.0, progress)
         ts, upd_metrics = self.algorithm.update(self, ts, batch, hp, lr, progress, k_upd)
-        obs_stats = normalization.update(ts.obs_stats, traj.raw_obs) if c.normalize_obs else ts.obs_stats
+        obs_stats = normalization.update(ts.obs_stats, traj.raw_obs) if c.updates_obs_stats else ts.obs_stats
         episode = rollout.episode_stats(ts.episode, traj)
         ts = ts._replace(key=key, obs_stats=obs_stats, iteration=ts.iteration + 1, episode=episode)
         metrics = dict(upd_metrics,
