@@ -2,11 +2,12 @@
 
 A BC-seeded policy reads its observations through the running normaliser it was cloned with (the
 expert's statistics). If PPO keeps updating those statistics from its own rollouts, the inputs
-move under the policy. Two experiments, native MuJoCo physics, tiny networks, 64 envs x 32 steps,
-each final policy evaluated deterministically on ``--episodes`` 10 s episodes:
+move under the policy (``freeze_obs_stats=True`` keeps them). Two experiments, native MuJoCo
+physics, tiny networks, 64 envs x 32 steps, each final policy evaluated deterministically on
+``--episodes`` 10 s episodes:
 
 ``drift``   the policy held still (learning rate 1e-9, no imitation term) for 2,048 or 300 k
-            steps, the statistics updated (``freeze_obs_stats=False``) or frozen (the default),
+            steps, the statistics updated (the default) or frozen (``freeze_obs_stats=True``),
             evaluated from reset seed 123;
 ``finetune`` BC-seeded PPO for ``--steps`` per seed (seeds vmapped), frozen vs updated; ``--set``
             changes the recipe (default: the README's, learning rate 1e-4, gamma 0.999, sigma 0.1);
@@ -32,7 +33,7 @@ RECIPE = wj.TrainConfig(env="passive_walker", backend="mujoco", arch="tiny", num
 
 
 def drift(args):
-    for freeze in (False, None):
+    for freeze in (False, True):
         for total in (2048, 300_000):
             cfg = RECIPE.replace(total_steps=total, segments=1, beta0=0.0, learning_rate=1e-9,
                                  freeze_obs_stats=freeze)
@@ -48,7 +49,7 @@ def drift(args):
 def finetune(args):
     base = apply_overrides(RECIPE.replace(total_steps=args.steps, num_envs=args.num_envs,
                                           segments=4), args.overrides)
-    for freeze in (None, False):
+    for freeze in (True, False):
         t = time.time()
         res = wj.sweep(base.replace(freeze_obs_stats=freeze), {"seed": args.seeds},
                        keep_params=True, progress=False)

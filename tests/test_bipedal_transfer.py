@@ -35,8 +35,6 @@ def test_hardcore_warm_starts_from_a_normal_sweep_job(tmp_path):
     moved = [float(np.max(np.abs(np.asarray(a) - np.asarray(b)))) for a, b in
              zip(jax.tree.leaves(run.params["policy"]), jax.tree.leaves(loaded["policy"]))]
     assert 0 < max(moved) < 0.05
-    # the observation statistics stay the normal run's (updates_obs_stats); the reward
-    # normaliser continues from them
-    for a, b in zip(jax.tree.leaves(run.params["obs_stats"]), jax.tree.leaves(loaded["obs_stats"])):
-        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    # the normalisers continue from the normal run's statistics
+    assert float(run.params["obs_stats"].count) > float(loaded["obs_stats"].count)
     assert float(run.params["reward_stats"].count) > float(loaded["reward_stats"].count)

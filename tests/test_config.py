@@ -71,8 +71,10 @@ def test_defaults_validate():
     (dict(init_from=3), "init_from", "3", "run directory"),
     (dict(init_from="runs/a", bc_init=True), "init_from", "'runs/a'", "bc_init=True"),
     (dict(init_from="runs/a", algo="bc"), "init_from", "'runs/a'", "algo='bc'"),
-    (dict(freeze_obs_stats=1), "freeze_obs_stats", "1", "true, false, or None"),
-    (dict(freeze_obs_stats=True, normalize_obs=False), "freeze_obs_stats", "True", "normalize_obs=True"),
+    (dict(freeze_obs_stats=1), "freeze_obs_stats", "1", "boolean"),
+    (dict(freeze_obs_stats=True, bc_init=True, normalize_obs=False), "freeze_obs_stats", "True",
+     "normalize_obs=True"),
+    (dict(freeze_obs_stats=True), "freeze_obs_stats", "True", "bc_init=True or init_from"),
 ])
 def test_invalid_values_name_field_value_and_allowed(changes, field, value_text, allowed):
     cfg = TrainConfig(**changes)
@@ -263,7 +265,8 @@ def test_static_key_ignores_seed_numeric_and_output_fields():
     dict(num_envs=128), dict(rollout_length=16), dict(algo="trpo"), dict(lr_schedule="cosine"),
     dict(env="go1"), dict(env_overrides={"ctrl_hz": 200}), dict(episode_seconds=1.0),
     dict(bc_init=True), dict(segments=5), dict(normalize_reward=True),
-    dict(clip_schedule="linear"), dict(init_from="runs/a"), dict(freeze_obs_stats=False),
+    dict(clip_schedule="linear"), dict(init_from="runs/a"),
+    dict(bc_init=True, freeze_obs_stats=True),
 ])
 def test_static_key_differs_for_static_changes(changes):
     base = TrainConfig(env_overrides={"ctrl_hz": 100})
@@ -374,12 +377,9 @@ def test_every_numeric_field_reaches_the_training_program(monkeypatch):
 
 
 @pytest.mark.parametrize("changes, updates", [
-    (dict(), True),                                   # from scratch: the statistics follow the rollouts
-    (dict(bc_init=True), False),                      # a cloned policy keeps the expert's scaling
-    (dict(init_from="runs/a"), False),                # a warm start keeps its source's
-    (dict(bc_init=True, freeze_obs_stats=False), True),
-    (dict(init_from="runs/a", freeze_obs_stats=False), True),
-    (dict(freeze_obs_stats=True), False),
+    (dict(), True), (dict(bc_init=True), True), (dict(init_from="runs/a"), True),
+    (dict(bc_init=True, freeze_obs_stats=True), False),
+    (dict(init_from="runs/a", freeze_obs_stats=True), False),
     (dict(normalize_obs=False), False),
 ])
 def test_which_runs_update_the_observation_statistics(changes, updates):

@@ -166,7 +166,7 @@ def bc_run():
 
 @pytest.fixture(scope="module")
 def bc_init_run():
-    return train(BASE.replace(bc_init=True), progress=False)
+    return train(BASE.replace(bc_init=True, freeze_obs_stats=True), progress=False)
 
 
 @pytest.fixture(scope="module")
@@ -363,8 +363,8 @@ def test_bc_init_ppo_starts_from_the_bc_policy(bc_init_run, bc_run, base_run):
     first_scratch = base_run.metrics["imitation_loss"][0]
     assert first_bc < 0.1 * first_scratch, (first_bc, first_scratch)
     assert bc_init_run.metrics["env_steps"][-1] == 1024
-    # the cloned policy keeps the input scaling it was cloned with (updates_obs_stats), while
-    # a run from scratch updates its statistics from every rollout
+    # freeze_obs_stats: the cloned policy keeps the expert data's statistics it was cloned with,
+    # while a run without it updates them from every rollout
     assert_trees_equal(bc_init_run.params["obs_stats"], bc_run.params["obs_stats"])
     assert float(base_run.params["obs_stats"].count) >= 1024
 

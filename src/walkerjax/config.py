@@ -169,9 +169,7 @@ class TrainConfig:
     squash: bool = static(True, _BOOL)
     init_std: float = static(0.5, _number(0, open_low=True))
     normalize_obs: bool = static(True, _BOOL)
-    freeze_obs_stats: bool | None = static(None, _rule(   # None: frozen when the policy starts trained (updates_obs_stats)
-        "bool", lambda v: v is None or isinstance(v, bool),
-        "must be true, false, or None (frozen when bc_init or init_from sets the policy)"))
+    freeze_obs_stats: bool = static(False, _BOOL)         # keep the starting observation statistics (bc_init / init_from ones)
     normalize_advantage: bool = static(True, _BOOL)
     normalize_reward: bool = static(False, _BOOL)         # divide rewards by a running discounted-return std (SB3 VecNormalize)
     # --- schedules (their kinds) ---------------------------------------------------------------------
@@ -271,16 +269,10 @@ class TrainConfig:
 
     @property
     def updates_obs_stats(self) -> bool:
-        """Whether training updates the observation normaliser. A policy that starts trained
-        (``bc_init``: the expert's statistics; ``init_from``: the earlier run's) keeps the input
-        scaling it learned with unless ``freeze_obs_stats=False``: updated from the new run's
-        own rollouts, the statistics move away under the policy faster than it can follow (a
-        cloned passive-walker gait with its weights held still falls within 300 k steps)."""
-        if not self.normalize_obs:
-            return False
-        if self.freeze_obs_stats is None:
-            return not (self.bc_init or self.init_from is not None)
-        return not self.freeze_obs_stats
+        """Whether training updates the observation normaliser from its rollouts. With
+        ``freeze_obs_stats`` it keeps the statistics it starts with: after ``bc_init`` the expert
+        data's, after ``init_from`` the earlier run's (from scratch: none, so it needs a start)."""
+        return self.normalize_obs and not self.freeze_obs_stats
 
     def validate(self) -> "TrainConfig":
         """Raises :class:`ConfigError` (one line) naming the field, its value and what is
@@ -307,9 +299,12 @@ class TrainConfig:
                     if getattr(self, f) != default:
                         bad(f, f"only {algo} uses it and algo={self.algo!r}: set algo={algo!r} "
                                f"or leave {f} at its default {default!r}")
-        if self.freeze_obs_stats is not None and not self.normalize_obs:
+        if self.freeze_obs_stats and not self.normalize_obs:
             bad("freeze_obs_stats", "only matters with normalize_obs=True: set normalize_obs=True "
-                                    "or leave freeze_obs_stats at None")
+                                    "or leave freeze_obs_stats=False")
+        if self.freeze_obs_stats and not (self.bc_init or self.init_from is not None):
+            bad("freeze_obs_stats", "would keep empty statistics (mean 0, variance 1): it is for "
+                                    "a policy that starts trained, with bc_init=True or init_from")
         if self.init_from is not None:
             for f, clash in (("bc_init", self.bc_init), ("algo", self.algo == "bc")):
                 if clash:
