@@ -113,8 +113,9 @@ class Program:
 
         ``start`` (a params dict with :data:`PARAM_KEYS`, from :func:`walkerjax.train.load_warm_start`)
         is a warm start: its policy, value and normaliser statistics replace the fresh ones (and
-        the statistics keep updating, the observation ones unless ``freeze_obs_stats``). The optimiser, the envs and the return accumulator start
-        fresh either way; the env keys are those of a fresh run with the same seed."""
+        the statistics keep updating, the observation ones unless ``freeze_obs_stats``). The
+        optimiser, the envs and the return accumulator start fresh either way; the env keys are
+        those of a fresh run with the same seed."""
         c = self.config
         if start is None:
             start = self.fresh_params(key)
