@@ -106,6 +106,7 @@ CASES = {
     "eval --seed -1": (["eval", "{run}", "--seed", "-1"], "--seed must be in [0, 2**32), got -1"),
     "train --eval-episodes -1": (_train("--eval-episodes", "-1"), "--eval-episodes must be >= 0"),
     "sweep --chunk-size 0": (_sweep("--chunk-size", "0"), "--chunk-size must be >= 1, got 0"),
+    "sweep --eval-episodes -2": (_sweep("--eval-episodes", "-2"), "--eval-episodes must be >= 0, got -2"),
     "expert --seconds 0": (["expert", PW, "--seconds", "0", "--out", "{tmp}/e"],
                            "--seconds must be > 0, got 0.0"),
     "--resume --force": (_train("--resume", "--force"), "--resume and --force exclude each other"),
