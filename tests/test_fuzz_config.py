@@ -2,7 +2,7 @@
 with a one-line :class:`ConfigError` naming the key it refuses. Accepted combinations of numeric
 hyperparameters (traced values: one compiled program serves them all) each run a training segment.
 
-The draws: 400 combinations of 1-3 ``key=value`` pairs over every TrainConfig field, Brax aliases,
+The draws: 420 combinations of 1-3 ``key=value`` pairs over every TrainConfig field, Brax aliases,
 ``env.*`` options, misspelt and unknown keys, with values of every type and YAML oddities.
 """
 
@@ -33,7 +33,7 @@ VALUES = ["0", "1", "-1", "2", "0.5", "2.5", "1e-3", "1e-5", "3e-4", "1e6", "1e3
           "true", "no", "~", "null", "None", "nan", ".inf", "-.inf", "[1, 2]", "[]", "[8,",
           "{a: 1}", "'x'", '""', "", "0x10", "1_000", "3e", "ppo", "trpo", "cosine", "jax",
           "[16, 16]", "(16,)", "1:2", "é", "10**3", "runs/x", "passive_walker", "go1"]
-DRAWS = 400
+DRAWS = 420
 
 
 def _draws():
@@ -63,7 +63,7 @@ def outcomes():
 
 def test_every_refusal_is_one_line_naming_a_key_it_was_given(outcomes):
     accepted, refused = outcomes
-    assert len(accepted) > 15 and len(refused) > 200          # the draws probe both sides
+    assert len(accepted) > 20 and len(refused) > 200          # the draws probe both sides
     for pairs, msg in refused:
         assert "\n" not in msg, (pairs, msg)
         keys = [p.split("=", 1)[0].strip() for p in pairs]
