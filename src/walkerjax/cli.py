@@ -459,7 +459,7 @@ def cmd_sweep(args) -> int:
     if evaluate:
         metric = "eval_return"
         _add_evaluations(res, args.eval_episodes)
-        save(res, Path(cfg.out_dir), grid)
+        save(res, Path(cfg.out_dir), grid)   # the sweep saved its rows as it went; now with eval_*
     best = _best_row(res.rows, metric)
     if evaluate and best is not None:
         j = res.rows.index(best)
