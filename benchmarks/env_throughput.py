@@ -7,7 +7,8 @@ machine. ``benchmarks/native_backend.py`` compares the native backend in more de
     python benchmarks/env_throughput.py --envs passive_walker bipedal_walker_hardcore \
         --batches 256 4096 16384 --steps 200
     python benchmarks/env_throughput.py --backends jax mujoco --solver 4/8     # CPU
-Prints a table and writes env_throughput.json (under $OUT or benchmarks/results/). Env steps are
+Prints a table and writes env_throughput.json (under $OUT or benchmarks/results/), rewritten after
+every measurement (``"complete": false`` until the last), so a run cut short keeps its rows. Env steps are
 control steps (passive walker: 5 ms = 5 physics steps; BipedalWalker: 20 ms = 4 physics steps).
 """
 
@@ -34,6 +35,10 @@ def main():
     args = p.parse_args()
     rows, results = [], []
     dev = jax.devices()[0]
+
+    def save(complete: bool):
+        write("env_throughput", {"steps_per_call": args.steps, "complete": complete,
+                                 "results": results})
     for env_name in args.envs:
         for batch in args.batches:
             for backend in args.backends:
@@ -54,6 +59,7 @@ def main():
                                     "batch": batch, **r,
                                     "device": getattr(dev, "device_kind", dev.platform)})
                     print(rows[-1], flush=True)
+                    save(complete=False)
             if env_name == "passive_walker":
                 r = native_rate(env_name, batch, min(args.steps, 200))
                 rows.append([env_name, f"native-mujoco ({r['threads']} threads)", "4/8", batch,
@@ -63,7 +69,7 @@ def main():
     table("env throughput, expert-driven with auto-reset (median of 3 timed calls)",
           ["env", "engine", "solver", "batch", "env steps/s", "physics steps/s", "compile s"],
           rows)
-    write("env_throughput", {"steps_per_call": args.steps, "results": results})
+    save(complete=True)
 
 
 if __name__ == "__main__":
