@@ -133,17 +133,17 @@ def _plot(rows: list[dict], path: Path) -> None:
     fig = Figure(figsize=(7, 4), layout="constrained")   # no pyplot: no global backend switch
     FigureCanvasAgg(fig)
     ax = fig.subplots()
-    colours = {"normal": "tab:blue", "hardcore_scratch": "tab:red"}
+    styles = {"normal": ("tab:blue", "normal"), "hardcore_scratch": ("tab:red", "hardcore from scratch")}
     for r in rows:
-        c = colours.get(r["phase"], "tab:green")
+        c, label = styles.get(r["phase"], ("tab:green", "hardcore by transfer"))
         ax.plot(np.asarray(r["env_steps"]) / 1e6, r["episode_return"], color=c, alpha=0.7,
-                label=r["phase"] if r["phase"] in colours else "hardcore transfer")
+                label=label)
     handles, labels = ax.get_legend_handles_labels()
     unique = dict(zip(labels, handles))
     ax.legend(unique.values(), unique.keys())
     ax.axhline(300, color="k", ls=":", lw=1)
     ax.set(xlabel="env steps per job [M]", ylabel="training episode return",
-           title="BipedalWalker PPO: normal, hardcore from scratch, hardcore by transfer")
+           title=f"BipedalWalker PPO: {', '.join(unique)}")
     fig.savefig(path, dpi=120)
 
 
