@@ -170,8 +170,8 @@ def main():
     p.add_argument("--eval-episodes", type=int, default=100)
     p.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
                    help="wall-clock budget for all phases: each sweep gets an equal share of "
-                        "what is left, less --eval-reserve, stops after the segment that passes "
-                        "it and is evaluated as it is")
+                        "what is left, less --eval-reserve, stops before a segment that would "
+                        "end past it and is evaluated as it is")
     p.add_argument("--eval-reserve", type=float, default=60.0, metavar="SECONDS",
                    help="time kept back from --time-limit for each sweep's evaluation")
     p.add_argument("--phases", nargs="+", choices=PHASES, default=list(PHASES),

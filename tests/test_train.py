@@ -300,6 +300,32 @@ def test_sweep_time_limit_stops_after_the_current_segment(sweep_result):
         sweep(BASE, SWEEP_GRID, time_limit_s=-1.0)
 
 
+@pytest.mark.parametrize("limit,segments", [(15.0, 1), (25.0, 2)])
+def test_sweep_time_limit_does_not_start_a_segment_that_would_end_past_it(monkeypatch, limit,
+                                                                          segments):
+    """On a clock where each segment takes 10 s and nothing else takes time, a 15 s budget stops
+    after the first of the 2 segments (a second would end at 20 s, though only 10 s are spent
+    when it would start); 25 s runs both."""
+    sweep_module = importlib.import_module("walkerjax.sweep")   # the package exports sweep()
+    clock = [0.0]
+    monkeypatch.setattr(sweep_module, "time", type("Clock", (), {"perf_counter": lambda: clock[0]}))
+    real_compile_once = sweep_module.compile_once
+
+    def compile_once(program, fn, *args, name, **kw):
+        compiled, info = real_compile_once(program, fn, *args, name=name, **kw)
+        if name != "sweep segment":
+            return compiled, info
+
+        def timed_segment(*a):
+            clock[0] += 10.0
+            return compiled(*a)
+        return timed_segment, info
+
+    monkeypatch.setattr(sweep_module, "compile_once", compile_once)
+    res = sweep(BASE, {"seed": [0]}, progress=False, time_limit_s=limit)
+    assert res.rows[0]["env_steps"] == 512 * segments
+
+
 # --- (d) metric sanity -------------------------------------------------------------------------
 def test_metrics_follow_the_schedules(base_run):
     m, c = base_run.metrics, base_run.config

@@ -382,8 +382,8 @@ def _add_sweep(sub) -> None:
                    help="shard the jobs over the first N local devices (default: all)")
     p.add_argument("--chunk-size", type=int, default=None, help="max jobs per compiled call")
     p.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
-                   help="stop after the segment that passes this wall-clock budget (the jobs keep "
-                        "what they learned; chunks not begun are left out)")
+                   help="do not start a segment that would end past this wall-clock budget, compile "
+                        "included (the jobs keep what they learned; chunks not begun are left out)")
     p.add_argument("--eval-episodes", type=int, default=0, metavar="N",
                    help="evaluate every job's final policy on N deterministic episodes of held-out "
                         "courses (reset seed 10,000 + the job's seed), add eval_* columns, rank "

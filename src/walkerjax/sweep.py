@@ -232,7 +232,8 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
     each job's final policy, value and normalisers (``SweepResult.params``, in row order) for
     evaluation with ``Program(result.configs[j]).act``. With ``init_from`` every job of a group
     starts from the same params (:func:`walkerjax.train.load_warm_start`). ``time_limit_s``
-    stops a sweep that runs past that many seconds after its current segment: the jobs of that
+    (seconds from the call, compile included) stops a sweep before a segment that would end past
+    it, judged by the duration of the segment just run (a chunk runs at least one): the jobs of that
     chunk keep what they learned so far (their rows report the env steps they did; schedules stay
     where they were) and chunks not yet begun are left out of the result. With ``algo="bc"``
     each job is only the behaviour cloning (run in the compiled init, whose time then counts as
@@ -283,8 +284,8 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
     compile_s, run_s, run_steps = 0.0, 0.0, 0
     backends: set[str] = set()
 
-    def out_of_time() -> bool:
-        return time_limit_s is not None and time.perf_counter() - t_start > time_limit_s
+    def out_of_time(ahead: float = 0.0) -> bool:
+        return time_limit_s is not None and time.perf_counter() - t_start + ahead > time_limit_s
 
     for g, idx in enumerate(groups.values()):
         size = chunk_size or len(idx)
@@ -343,10 +344,10 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
                           f"{len(idx)}:", end=" ", file=sys.stderr, flush=True)
                     printer.update({"env_steps": int(m["env_steps"][0, -1]),
                                     "steps_per_second": steps / dt, **_progress(m)})
-                if out_of_time() and s + 1 < c0.num_segments:
-                    print(f"[walkerjax] sweep: time limit of {time_limit_s:.0f} s reached after "
-                          f"segment {s + 1} of {c0.num_segments}; stopping here", file=sys.stderr,
-                          flush=True)
+                if out_of_time(ahead=dt) and s + 1 < c0.num_segments:
+                    print(f"[walkerjax] sweep: another segment of {dt:.0f} s would pass the time "
+                          f"limit of {time_limit_s:.0f} s; stopping after segment {s + 1} of "
+                          f"{c0.num_segments}", file=sys.stderr, flush=True)
                     break
             full = {k: np.concatenate([h[k] for h in history], axis=1) for k in history[0]}
             state = _merge(treedef, shared, per_job, common)   # params are all per-job leaves
