@@ -54,7 +54,9 @@ def phase(name: str, config, grid: dict, eval_episodes: int, log,
         log(f"{name} {dict((k, row[k]) for k in grid)} after {row['env_steps']:,} steps: "
             f"return {summary['mean_return']:.1f} "
             f"+- {summary['std_return']:.1f}, finish {summary['finish_rate']:.2f}, "
-            f"falls {summary['fall_rate']:.2f}")
+            f"falls {summary['fall_rate']:.2f}" + (
+                "" if summary["finish_return"] is None else
+                f", finished episodes {summary['finish_return']:.1f} in {summary['finish_time_s']:.1f} s"))
     log(f"{name}: {wall:.0f} s wall (compile {result.compile_seconds:.0f} s), "
         f"{result.steps_per_second:,.0f} env steps/s over all jobs")
     for r in rows:

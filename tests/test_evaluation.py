@@ -96,6 +96,21 @@ def test_summarize_hand_computed():
     np.testing.assert_allclose(evaluation.summarize(traj, dt=0.5)["fall_rate"], 1 / 3)
 
 
+def test_summarize_finish_line_statistics():
+    """An env with a finish line: episode 1 crosses it at its step 2 (the `finished` flag of a
+    step after the episode ended is masked), so the finish rate is 1/3 and the finished
+    episodes' return and time are episode 1's alone; none finished -> None."""
+    traj = _hand_traj()
+    traj["finished"] = np.array([[0, 0, 0], [0, 1, 0], [0, 0, 0], [0, 1, 1]], float)
+    traj["alive"][3, 2] = 0.0                    # episode 2 ended before its late flag
+    s = evaluation.summarize(traj, dt=0.5)
+    assert s["finish_rate"] == pytest.approx(1 / 3)
+    assert s["finish_return"] == pytest.approx(4.0) and s["finish_time_s"] == pytest.approx(1.0)
+    traj["finished"][:] = 0.0
+    s = evaluation.summarize(traj, dt=0.5)
+    assert s["finish_rate"] == 0.0 and s["finish_return"] is None and s["finish_time_s"] is None
+
+
 def test_fsm_expert_walks():
     summary, traj = evaluation.evaluate("passive_walker", "expert", episodes=8, seed=0)
     assert summary["episodes"] == 8

@@ -61,6 +61,7 @@ from walkerjax.envs.wrappers import AutoResetWrapper, EpisodeWrapper, VmapWrappe
 PolicyFn = Callable[[State], jax.Array]
 SUMMARY_KEYS = ("episodes", "mean_distance", "std_distance", "mean_speed", "fall_rate",
                 "mean_return", "std_return", "mean_length_s")
+FINISH_KEYS = ("finish_rate", "finish_return", "finish_time_s")   # envs with a finish line
 _RESERVED = {"reward", "done", "truncation", "alive", "action", "obs", "x0", "qpos", "qvel",
              "qpos0", "foot_heights", "foot_contact", "terrain", "nonfinite_action"}
 
@@ -306,6 +307,8 @@ def summarize(traj: dict[str, np.ndarray], dt: float) -> dict[str, float]:
     """Episode statistics of a :func:`rollout` trajectory (control period ``dt`` seconds).
 
     ``mean_speed`` is each episode's distance over its survived time, averaged over episodes;
+    envs with a finish line add ``finish_rate`` and the mean return and time of the episodes that
+    reached it (``finish_return``, ``finish_time_s``; None if none did);
     ``fall_rate`` is the fraction of episodes terminated before the time limit; distances are
     torso ``x_position`` at the episode's last step minus at reset. An episode whose policy
     output NaN or inf ends at that step and counts as a fall; ``nonfinite_rate`` is the fraction
@@ -323,7 +326,12 @@ def summarize(traj: dict[str, np.ndarray], dt: float) -> dict[str, float]:
     if "nonfinite_action" in traj:
         summary["nonfinite_rate"] = float(np.mean(_ever(traj, "nonfinite_action")))
     if "finished" in traj:     # envs with a finish line (BipedalWalker)
-        summary["finish_rate"] = float(np.mean(_ever(traj, "finished")))
+        fin = _ever(traj, "finished")
+        summary["finish_rate"] = float(np.mean(fin))
+        # what the gait earns when nothing goes wrong: a return target above it needs a faster
+        # or cheaper gait, not fewer falls (None when no episode finished)
+        summary["finish_return"] = float(np.mean(s["return"][fin])) if fin.any() else None
+        summary["finish_time_s"] = float(np.mean(s["time"][fin])) if fin.any() else None
     return summary
 
 

@@ -34,19 +34,23 @@ class VideoError(RuntimeError):
 
 def summary_entries(summary: dict) -> dict:
     """The result.json entries of an :func:`walkerjax.evaluation.summarize` dict (with the
-    finish rate of envs that have a finish line)."""
-    keys = evaluation.SUMMARY_KEYS + (("finish_rate",) if "finish_rate" in summary else ())
+    finish rate, and the return and time of the finished episodes, of envs that have a finish
+    line)."""
+    keys = evaluation.SUMMARY_KEYS + (evaluation.FINISH_KEYS if "finish_rate" in summary else ())
     return {k: summary[k] for k in keys}
 
 
 def summary_rows(result: dict) -> list[tuple[str, str]]:
     """The table rows of an evaluation's result.json entries: distance, speed, falls, the finish
-    rate where there is a finish line, return."""
+    rate (and the finished episodes' return and time) where there is a finish line, return."""
     rows = [("mean distance [m]", f"{result['mean_distance']:.3f} +- {result['std_distance']:.3f}"),
             ("mean speed [m/s]", f"{result['mean_speed']:.3f}"),
             ("fall rate", f"{result['fall_rate']:.1%}")]
     if "finish_rate" in result:
         rows.append(("finish rate", f"{result['finish_rate']:.1%}"))
+        if result.get("finish_return") is not None:
+            rows.append(("return, time of finished episodes",
+                         f"{result['finish_return']:.3f}, {result['finish_time_s']:.2f} s"))
     return rows + [("mean return", f"{result['mean_return']:.3f}")]
 
 
