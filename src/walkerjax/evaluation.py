@@ -307,12 +307,11 @@ def summarize(traj: dict[str, np.ndarray], dt: float) -> dict[str, float]:
     """Episode statistics of a :func:`rollout` trajectory (control period ``dt`` seconds).
 
     ``mean_speed`` is each episode's distance over its survived time, averaged over episodes;
-    envs with a finish line add ``finish_rate`` and the mean return and time of the episodes that
-    reached it (``finish_return``, ``finish_time_s``; None if none did);
     ``fall_rate`` is the fraction of episodes terminated before the time limit; distances are
     torso ``x_position`` at the episode's last step minus at reset. An episode whose policy
     output NaN or inf ends at that step and counts as a fall; ``nonfinite_rate`` is the fraction
-    of such episodes.
+    of such episodes. Envs with a finish line add ``finish_rate`` and the mean return and time of
+    the episodes that reached it (``finish_return``, ``finish_time_s``; None if none did).
     """
     s = episode_stats(traj, dt)
     summary = {"episodes": int(s["length"].shape[0]),
