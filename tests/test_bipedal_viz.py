@@ -178,6 +178,8 @@ def test_cli_expert_bipedal_writes_video_gait_and_result(tmp_path, capsys):
     assert result["env"] == "bipedal_walker" and result["episodes"] == 1
     assert result["video_renderer"] == "bipedal2d" and result["video"] == "episode.gif"
     assert 0.0 <= result["finish_rate"] <= 1.0 and np.isfinite(result["mean_return"])
+    # 1 s cannot reach the finish 88.7 m away: the finished episodes' entries are there, empty
+    assert result["finish_return"] is None and result["finish_time_s"] is None
     assert (out / "gait.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     text = capsys.readouterr().out
     assert "finish rate" in text and "mean return" in text
