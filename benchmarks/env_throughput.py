@@ -8,8 +8,9 @@ machine. ``benchmarks/native_backend.py`` compares the native backend in more de
         --batches 256 4096 16384 --steps 200
     python benchmarks/env_throughput.py --backends jax mujoco --solver 4/8     # CPU
 Prints a table and writes env_throughput.json (under $OUT or benchmarks/results/), rewritten after
-every measurement (``"complete": false`` until the last), so a run cut short keeps its rows. Env steps are
-control steps (passive walker: 5 ms = 5 physics steps; BipedalWalker: 20 ms = 4 physics steps).
+every measurement (``"complete": false`` until the last), so a run cut short keeps its rows.
+Env steps are control steps (passive walker: 5 ms = 5 physics steps; BipedalWalker: 20 ms = 4
+physics steps).
 """
 
 from __future__ import annotations

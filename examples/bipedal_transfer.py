@@ -47,6 +47,9 @@ def phase(name: str, config, grid: dict, eval_episodes: int, log,
     rows = []
     for row, cfg, params, metrics, summary in zip(result.rows, result.configs, result.params,
                                                   result.metrics, summaries):
+        finished = ("" if summary["finish_return"] is None else
+                    f", finished episodes {summary['finish_return']:.1f} in "
+                    f"{summary['finish_time_s']:.1f} s")
         rows.append({"phase": name, **{k: row[k] for k in grid}, "eval": summary,
                      "env_steps": np.asarray(metrics["env_steps"]).tolist(),
                      "episode_return": np.asarray(metrics["episode_return"]).tolist(),
@@ -54,9 +57,7 @@ def phase(name: str, config, grid: dict, eval_episodes: int, log,
         log(f"{name} {dict((k, row[k]) for k in grid)} after {row['env_steps']:,} steps: "
             f"return {summary['mean_return']:.1f} "
             f"+- {summary['std_return']:.1f}, finish {summary['finish_rate']:.2f}, "
-            f"falls {summary['fall_rate']:.2f}" + (
-                "" if summary["finish_return"] is None else
-                f", finished episodes {summary['finish_return']:.1f} in {summary['finish_time_s']:.1f} s"))
+            f"falls {summary['fall_rate']:.2f}{finished}")
     log(f"{name}: {wall:.0f} s wall (compile {result.compile_seconds:.0f} s), "
         f"{result.steps_per_second:,.0f} env steps/s over all jobs")
     for r in rows:
@@ -135,7 +136,8 @@ def _plot(rows: list[dict], path: Path) -> None:
     fig = Figure(figsize=(7, 4), layout="constrained")   # no pyplot: no global backend switch
     FigureCanvasAgg(fig)
     ax = fig.subplots()
-    styles = {"normal": ("tab:blue", "normal"), "hardcore_scratch": ("tab:red", "hardcore from scratch")}
+    styles = {"normal": ("tab:blue", "normal"),
+              "hardcore_scratch": ("tab:red", "hardcore from scratch")}
     for r in rows:
         c, label = styles.get(r["phase"], ("tab:green", "hardcore by transfer"))
         ax.plot(np.asarray(r["env_steps"]) / 1e6, r["episode_return"], color=c, alpha=0.7,

@@ -27,6 +27,7 @@ import importlib
 import json
 import math
 import shutil
+import types
 from pathlib import Path
 
 import equinox as eqx
@@ -308,7 +309,7 @@ def test_sweep_time_limit_does_not_start_a_segment_that_would_end_past_it(monkey
     when it would start); 25 s runs both."""
     sweep_module = importlib.import_module("walkerjax.sweep")   # the package exports sweep()
     clock = [0.0]
-    monkeypatch.setattr(sweep_module, "time", type("Clock", (), {"perf_counter": lambda: clock[0]}))
+    monkeypatch.setattr(sweep_module, "time", types.SimpleNamespace(perf_counter=lambda: clock[0]))
     real_compile_once = sweep_module.compile_once
 
     def compile_once(program, fn, *args, name, **kw):
