@@ -42,27 +42,39 @@ def phase(name: str, config, grid: dict, eval_episodes: int, log,
     wall = time.perf_counter() - t
     t_eval = time.perf_counter()    # all jobs side by side, each on the physics it trained on
     summaries = result.evaluate(episodes=eval_episodes)   # held-out courses
+    best = [None] * len(summaries)    # with eval_every: each job's best-on-eval params, held out
+    if result.best_params:
+        best = result.evaluate(episodes=eval_episodes, which="best")
     log(f"{name}: evaluated {len(summaries)} jobs x {eval_episodes} episodes in "
         f"{time.perf_counter() - t_eval:.0f} s")
     rows = []
-    for row, cfg, params, metrics, summary in zip(result.rows, result.configs, result.params,
-                                                  result.metrics, summaries):
-        finished = ("" if summary["finish_return"] is None else
-                    f", finished episodes {summary['finish_return']:.1f} in "
-                    f"{summary['finish_time_s']:.1f} s")
+    for j, (row, cfg, metrics, summary) in enumerate(zip(result.rows, result.configs,
+                                                         result.metrics, summaries)):
         rows.append({"phase": name, **{k: row[k] for k in grid}, "eval": summary,
                      "env_steps": np.asarray(metrics["env_steps"]).tolist(),
                      "episode_return": np.asarray(metrics["episode_return"]).tolist(),
-                     "config": cfg, "params": params})
+                     "config": cfg, "params": result.params[j]})
         log(f"{name} {dict((k, row[k]) for k in grid)} after {row['env_steps']:,} steps: "
-            f"return {summary['mean_return']:.1f} "
-            f"+- {summary['std_return']:.1f}, finish {summary['finish_rate']:.2f}, "
-            f"falls {summary['fall_rate']:.2f}{finished}")
+            + _scores(summary))
+        if best[j] is not None:
+            rows[-1].update(best_eval=best[j], evals=result.evals[j],
+                            best=(result.best_params[j], result.evals[j]))
+            log(f"  its best policy (after {row['best_eval_env_steps']:,} steps, "
+                f"{row['best_eval_return']:.1f} on the courses that picked it): "
+                + _scores(best[j]))
     log(f"{name}: {wall:.0f} s wall (compile {result.compile_seconds:.0f} s), "
         f"{result.steps_per_second:,.0f} env steps/s over all jobs")
     for r in rows:
         r["wall_seconds"] = wall
     return rows
+
+
+def _scores(summary: dict) -> str:
+    finished = ("" if summary["finish_return"] is None else
+                f", finished episodes {summary['finish_return']:.1f} in "
+                f"{summary['finish_time_s']:.1f} s")
+    return (f"return {summary['mean_return']:.1f} +- {summary['std_return']:.1f}, finish "
+            f"{summary['finish_rate']:.2f}, falls {summary['fall_rate']:.2f}{finished}")
 
 
 PHASES = ("normal", "scratch", "transfer")
@@ -101,7 +113,8 @@ def run(args, log=print) -> dict:
         grid = {**args.normal_grid, "seed": args.seeds}
         rows += phase("normal", normal, grid, args.eval_episodes, log, budget())
         for r in rows:
-            save_run(r["config"], r["params"], out / ("normal_" + "_".join(f"{k}{r[k]}" for k in grid)))
+            save_run(r["config"], r["params"], out / ("normal_" + "_".join(f"{k}{r[k]}" for k in grid)),
+                     r.get("best"))
     if "scratch" in args.phases:
         rows += phase("hardcore_scratch", scratch, {"seed": args.seeds}, args.eval_episodes, log,
                       budget())
@@ -119,7 +132,7 @@ def run(args, log=print) -> dict:
             rows += phase(f"hardcore_transfer_from_{src.name}", warm, grid, args.eval_episodes,
                           log, budget())
     tag = "_".join(p for p in PHASES if p in args.phases)
-    report = [{k: v for k, v in r.items() if k not in ("config", "params", "env_steps",
+    report = [{k: v for k, v in r.items() if k not in ("config", "params", "best", "env_steps",
                                                         "episode_return")} for r in rows]
     (out / f"transfer_{tag}.json").write_text(json.dumps(report, indent=2, default=float))
     np.savez(out / f"curves_{tag}.npz", **{f"{r['phase']}_{i}_{k}": np.asarray(r[k])

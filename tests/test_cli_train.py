@@ -252,6 +252,27 @@ def test_sweep_eval_episodes_ranks_by_held_out_evaluation_and_keeps_the_best_run
         np.testing.assert_allclose(float(best[col]), alone[key], rtol=1e-4, atol=1e-4)
 
 
+def test_sweep_with_best_on_eval_ranks_and_keeps_each_jobs_best_policy(tmp_path, capsys):
+    """eval_every in a sweep: the held-out columns of each job's best params (eval_best_*), the
+    ranking by them, and a best_job/ whose best_params/ `walkerjax eval --best` scores the same."""
+    out = tmp_path / "sweep"
+    assert main(["sweep", "passive_walker", "--set", *SET, "eval_every=1", "eval_episodes=2",
+                 "--grid", "seed=0,1", "--eval-episodes", "2", "--out", str(out)]) == 0
+    cap = capsys.readouterr()
+    with open(out / "sweep.csv") as f:
+        rows = list(csv.DictReader(f))
+    best = max(rows, key=lambda r: float(r["eval_best_return"]))
+    assert f"seed={best['seed']}" in next(ln for ln in cap.out.splitlines() if "best job" in ln)
+    evals = json.loads((out / "best_job" / "evals.json").read_text())
+    assert [e["segment"] for e in evals["evals"]] == [0, 1, 2]
+    assert evals["best"]["mean_return"] == pytest.approx(float(best["best_eval_return"]))
+    assert main(["eval", str(out / "best_job"), "--best", "--episodes", "2", "--seed",
+                 str(10_000 + int(best["seed"])), "--video", "none"]) == 0
+    alone = json.loads(next((out / "best_job" / "eval").glob("*/eval.json")).read_text())
+    np.testing.assert_allclose(float(best["eval_best_return"]), alone["mean_return"],
+                               rtol=1e-4, atol=1e-4)
+
+
 def test_sweep_best_job_skips_jobs_without_a_finished_episode():
     nan = float("nan")
     rows = [{"seed": 0, "final_return": nan}, {"seed": 1, "final_return": 2.0},

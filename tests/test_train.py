@@ -327,6 +327,34 @@ def test_sweep_time_limit_does_not_start_a_segment_that_would_end_past_it(monkey
     assert res.rows[0]["env_steps"] == 512 * segments
 
 
+def test_sweep_best_on_eval_keeps_each_jobs_best_params():
+    """eval_every=1 in a sweep: every job is evaluated before training and after each segment on
+    the courses of reset seed 1000, as train() evaluates the same job alone, and the params kept
+    as its best score that evaluation again."""
+    from walkerjax.best_on_eval import EVAL_SEED
+    cfg = BASE.replace(eval_every=1, eval_episodes=3)
+    res = sweep(cfg, {"seed": [0, 1]}, progress=False, keep_params=True)
+    for row, evals in zip(res.rows, res.evals):
+        assert [e["segment"] for e in evals] == [0, 1, 2]
+        assert [e["env_steps"] for e in evals] == [0, 512, 1024]
+        best = max(evals, key=lambda e: e["mean_return"])
+        assert (row["best_eval_return"], row["best_eval_segment"]) == (best["mean_return"],
+                                                                     best["segment"])
+    assert res.evals[0] != res.evals[1]
+    seeds = [EVAL_SEED] * 2
+    final = res.evaluate(seeds=seeds, episodes=3)
+    again = res.evaluate(seeds=seeds, episodes=3, which="best")
+    for j in range(2):
+        assert final[j]["mean_return"] == pytest.approx(res.evals[j][-1]["mean_return"], abs=1e-9)
+        assert again[j]["mean_return"] == pytest.approx(res.rows[j]["best_eval_return"], abs=1e-9)
+    # the same job alone (one policy in the evaluation instead of two: float rounding only)
+    alone = train(cfg.replace(seed=1), progress=False)
+    np.testing.assert_allclose([e["mean_return"] for e in alone.evals],
+                               [e["mean_return"] for e in res.evals[1]], rtol=1e-4, atol=1e-4)
+    with pytest.raises(ValueError, match="eval_every"):
+        sweep(BASE, {"seed": [0]}, progress=False, keep_params=True).evaluate(which="best")
+
+
 # --- (d) metric sanity -------------------------------------------------------------------------
 def test_metrics_follow_the_schedules(base_run):
     m, c = base_run.metrics, base_run.config

@@ -14,6 +14,7 @@ layout of ``params/``), both rewritten as training goes, so a resumed run carrie
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 from typing import Callable
 
@@ -29,6 +30,18 @@ _KEYS = ("mean_return", "std_return", "mean_distance", "fall_rate")
 def best_of(evals: list[dict]) -> dict | None:
     """The evaluation with the highest mean return (the earliest of equals), or None."""
     return max(evals, key=lambda e: e["mean_return"], default=None)
+
+
+def write_evals(out: Path, episodes: int, evals: list[dict]) -> None:
+    """``out/evals.json``: the evaluations (reset seed :data:`EVAL_SEED`) and the best of them."""
+    write_json(Path(out) / EVALS_FILE, {"seed": EVAL_SEED, "episodes": episodes, "evals": evals,
+                                        "best": best_of(evals)})
+
+
+def eval_row(segment: int, env_steps: int, summary: dict) -> dict:
+    """One entry of ``evals.json``: when (segments, env steps) and how well."""
+    return {"segment": segment, "env_steps": int(env_steps),
+            **{k: float(summary[k]) for k in _KEYS}}
 
 
 class BestOnEval:
@@ -62,7 +75,7 @@ class BestOnEval:
     def __call__(self, segment: int, env_steps: int, params: dict) -> dict:
         c = self.program.config
         summary, _ = self.program.evaluate([params], [EVAL_SEED], c.eval_episodes)[0]
-        row = {"segment": segment, "env_steps": env_steps, **{k: float(summary[k]) for k in _KEYS}}
+        row = eval_row(segment, env_steps, summary)
         better = self.best is None or row["mean_return"] > self.best["mean_return"]
         self.evals.append(row)
         if better:
@@ -70,8 +83,7 @@ class BestOnEval:
             if self.out:
                 ckpt.save_params(self.out, params, BEST_DIR)
         if self.out:
-            write_json(self.out / EVALS_FILE, {"seed": EVAL_SEED, "episodes": c.eval_episodes,
-                                               "evals": self.evals, "best": self.best})
+            write_evals(self.out, c.eval_episodes, self.evals)
         if self.log:
             self.log(f"eval after segment {segment} ({env_steps:,d} env steps): return "
                      f"{row['mean_return']:.3f} +- {row['std_return']:.3f}, distance "
@@ -84,3 +96,29 @@ class BestOnEval:
         if self.best is None:
             return None
         return self._best_params if self._best_params is not None else load(BEST_DIR)
+
+
+class JobsOnEval:
+    """Best-on-eval for the jobs of one sweep chunk (``TrainConfig.eval_every`` in a sweep): all
+    jobs evaluated side by side in one compiled rollout (:meth:`walkerjax.training.Program.evaluate`),
+    each on the same ``eval_episodes`` courses of reset seed :data:`EVAL_SEED`, and each job's best
+    params kept (host arrays). ``seconds`` is what the last evaluation took."""
+
+    def __init__(self, program, jobs: int):
+        self.program = program
+        self.evals: list[list[dict]] = [[] for _ in range(jobs)]
+        self.best_params: list[dict | None] = [None] * jobs
+        self.seconds = 0.0
+
+    def __call__(self, segment: int, env_steps, params: list[dict]) -> None:
+        """Evaluates job ``j``'s ``params[j]`` after ``segment`` segments (``env_steps[j]``)."""
+        t = time.perf_counter()
+        done = self.program.evaluate(params, [EVAL_SEED] * len(params),
+                                     self.program.config.eval_episodes)
+        for j, (summary, _) in enumerate(done):
+            row = eval_row(segment, env_steps[j], summary)
+            best = best_of(self.evals[j])
+            if best is None or row["mean_return"] > best["mean_return"]:
+                self.best_params[j] = params[j]
+            self.evals[j].append(row)
+        self.seconds = time.perf_counter() - t

@@ -388,7 +388,10 @@ def _add_sweep(sub) -> None:
                    help="evaluate every job's final policy on N deterministic episodes of held-out "
                         "courses (reset seed 10,000 + the job's seed), add eval_* columns, rank "
                         "by eval_return and write the best job's run directory to --out/best_job "
-                        "(default 0: rank by the last training return)")
+                        "(default 0: rank by the last training return); with --set eval_every=K "
+                        "(best-on-eval during training, on eval_episodes courses of reset seed "
+                        "1000) each job's best policy too: eval_best_* columns, ranked by "
+                        "eval_best_return, best_job/best_params")
     p.add_argument("--force", action="store_true",
                    help="overwrite the sweep.csv/json/png already in --out")
     p.set_defaults(func=cmd_sweep)
@@ -447,23 +450,22 @@ def cmd_sweep(args) -> int:
     log(f"sweep of {n_jobs} jobs on {cfg.env}; out {cfg.out_dir}")
     if cfg.logger != "none":
         log(f"logger={cfg.logger} is for train runs; the sweep writes sweep.csv and sweep.json")
-    if cfg.eval_every:
-        log(f"eval_every={cfg.eval_every} is for train runs; the sweep reports final returns")
     evaluate = args.eval_episodes > 0 and cfg.algo != "bc"
     if args.eval_episodes and not evaluate:
         log("--eval-episodes is for PPO/TRPO sweeps; a BC sweep reports held-out R^2")
-    res = sweep(cfg.replace(out_dir=None, logger="none", eval_every=0), grid, devices=devices,
+    res = sweep(cfg.replace(out_dir=None, logger="none"), grid, devices=devices,
                 chunk_size=args.chunk_size, out_dir=cfg.out_dir, time_limit_s=args.time_limit,
                 keep_params=evaluate)
     metric = "bc_test_r2" if cfg.algo == "bc" else "final_return"  # R^2 compares across bc_loss
     if evaluate:
-        metric = "eval_return"
+        metric = "eval_best_return" if res.best_params else "eval_return"
         _add_evaluations(res, args.eval_episodes)
         save(res, Path(cfg.out_dir), grid)   # the sweep saved its rows as it went; now with eval_*
     best = _best_row(res.rows, metric)
     if evaluate and best is not None:
         j = res.rows.index(best)
-        save_run(res.configs[j], res.params[j], Path(cfg.out_dir) / "best_job")
+        save_run(res.configs[j], res.params[j], Path(cfg.out_dir) / "best_job",
+                 (res.best_params[j], res.evals[j]) if res.best_params else None)
     if cfg.algo == "bc":   # no env steps
         score = [("best BC test R^2", f"{best[metric]:.3f}" if best else "nan"),
                  ("its BC test loss", f"{best['final_bc_test_loss']:.4g}" if best else "nan")]
@@ -471,9 +473,10 @@ def cmd_sweep(args) -> int:
         score = [("env steps/s (all jobs)", f"{res.steps_per_second:,.0f}"),
                  (f"best {metric.replace('_', ' ')}", f"{best[metric]:.3f}" if best else "nan")]
         if evaluate and best:
-            score += [("its eval distance [m]", f"{best['eval_distance']:.2f} "
-                                                f"+- {best['eval_distance_std']:.2f}"),
-                      ("its eval falls", f"{best['eval_fall_rate']:.0%}")]
+            pre = metric[:-len("return")]     # eval_ or eval_best_
+            score += [(f"its {pre.replace('_', ' ')}distance [m]",
+                       f"{best[pre + 'distance']:.2f} +- {best[pre + 'distance_std']:.2f}"),
+                      (f"its {pre.replace('_', ' ')}falls", f"{best[pre + 'fall_rate']:.0%}")]
     print_table(f"sweep: {n_jobs} jobs in {res.programs} compiled program(s)", [
         ("compile + cloning [s]" if cfg.algo == "bc" else "compile [s]",
          f"{res.compile_seconds:.1f}"), ("wall [s]", f"{res.wall_seconds:.1f}"),
@@ -491,11 +494,16 @@ EVAL_COLUMNS = {"eval_return": "mean_return", "eval_return_std": "std_return",
 
 
 def _add_evaluations(res, episodes: int) -> None:
-    """Adds each job's deterministic held-out evaluation to its row (``EVAL_COLUMNS``)."""
+    """Adds each job's deterministic held-out evaluation to its row (``EVAL_COLUMNS``), and with
+    best-on-eval (``eval_every``) that of its best params too (``eval_best_*``)."""
     log(f"evaluating {len(res.rows)} jobs x {episodes} deterministic episodes")
     t = time.perf_counter()
-    for row, summary in zip(res.rows, res.evaluate(episodes=episodes)):
-        row.update({col: summary[key] for col, key in EVAL_COLUMNS.items() if key in summary})
+    for which, prefix in (("final", "eval_"), ("best", "eval_best_")):
+        if which == "best" and not res.best_params:
+            break
+        for row, summary in zip(res.rows, res.evaluate(episodes=episodes, which=which)):
+            row.update({prefix + col[len("eval_"):]: summary[key]
+                        for col, key in EVAL_COLUMNS.items() if key in summary})
     log(f"evaluated in {time.perf_counter() - t:.0f} s")
 
 

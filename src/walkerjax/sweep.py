@@ -30,6 +30,7 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from walkerjax.best_on_eval import JobsOnEval, best_of
 from walkerjax.config import NUMERIC_FIELDS, ConfigError, HParams, TrainConfig
 from walkerjax.config_io import from_dict
 from walkerjax.envs.wrappers import JOB_AXIS
@@ -56,17 +57,24 @@ class SweepResult:
     programs: int                   # distinct compiled training programs
     params: list[dict] | None = None  # per job final params (``keep_params=True``)
     physics_backends: tuple[str, ...] = ()   # what the programs ran on ("auto" resolved)
+    evals: list[list[dict]] | None = None    # per job, its evaluations during training (eval_every)
+    best_params: list[dict] | None = None    # per job, the params of its best one (and keep_params)
 
     def evaluate(self, seeds: Sequence[int] | None = None, episodes: int = 100,
-                 log=None) -> list[dict]:
-        """Deterministic evaluation of every job's final params (``keep_params=True``), job ``j``
-        on ``episodes`` episodes from reset seed ``seeds[j]`` (default: :data:`EVAL_SEED_OFFSET`
-        plus the job's training seed, courses it did not train on), on the physics it trained on: one
-        compiled evaluation for all jobs of one static configuration
-        (:meth:`walkerjax.training.Program.evaluate`). Returns :func:`walkerjax.evaluation.summarize`
-        dicts, one per job."""
-        if self.params is None:
-            raise ValueError("SweepResult.evaluate needs the jobs' params: run sweep(..., keep_params=True)")
+                 log=None, which: str = "final") -> list[dict]:
+        """Deterministic evaluation of every job's final params (``keep_params=True``; ``which=
+        "best"``: its best-on-eval params, from ``eval_every``), job ``j`` on ``episodes``
+        episodes from reset seed ``seeds[j]`` (default: :data:`EVAL_SEED_OFFSET` plus the job's
+        training seed, courses it neither trained on nor was picked on), on the physics it trained
+        on: one compiled evaluation for all jobs of one static configuration
+        (:meth:`walkerjax.training.Program.evaluate`). Returns
+        :func:`walkerjax.evaluation.summarize` dicts, one per job."""
+        if which not in ("final", "best"):
+            raise ValueError(f"which must be 'final' or 'best', got {which!r}")
+        params = self.params if which == "final" else self.best_params
+        if params is None:
+            raise ValueError("SweepResult.evaluate needs the jobs' params: run sweep(..., keep_params=True)"
+                             + ("" if which == "final" else " with TrainConfig.eval_every > 0"))
         if seeds is None:
             seeds = [EVAL_SEED_OFFSET + cfg.seed for cfg in self.configs]
         if len(seeds) != len(self.configs):
@@ -77,7 +85,7 @@ class SweepResult:
         summaries: list = [None] * len(self.configs)
         for members in groups.values():
             program = Program(self.configs[members[0]])
-            done = program.evaluate([self.params[j] for j in members], [seeds[j] for j in members],
+            done = program.evaluate([params[j] for j in members], [seeds[j] for j in members],
                                     episodes, log=log)
             for j, (summary, _) in zip(members, done):
                 summaries[j] = summary
@@ -263,10 +271,6 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
         raise ConfigError(f"TrainConfig.logger={tracked[0]!r} is invalid for a sweep: loggers are "
                           "for train() runs (a sweep writes sweep.csv and sweep.json); set "
                           "logger='none'")
-    if any(c.eval_every for _, c in jobs):
-        raise ConfigError("TrainConfig.eval_every is invalid for a sweep: best-on-eval is for "
-                          "train() runs (keep_params=True returns each job's final params); set "
-                          "eval_every=0")
     if time_limit_s is not None and not time_limit_s >= 0:
         raise ValueError(f"time_limit_s must be a number of seconds >= 0 or None, got {time_limit_s!r}")
     if chunk_size is not None and chunk_size < 0:
@@ -281,6 +285,7 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
 
     per_job_metrics: list[dict | None] = [None] * len(jobs)
     per_job_params: list[dict | None] = [None] * len(jobs)
+    per_job_evals: list[JobsOnEval | None] = [None] * len(jobs)   # (chunk evaluator, index)
     compile_s, run_s, run_steps = 0.0, 0.0, 0
     backends: set[str] = set()
 
@@ -329,6 +334,20 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
                 continue
             printer = ProgressPrinter(c0.iterations * c0.batch_size, enabled=progress)
             history = []
+            evals = JobsOnEval(program, len(chunk)) if c0.eval_every else None
+
+            def evaluate(segment: int, env_steps) -> None:    # best-on-eval, every eval_every
+                state = _merge(treedef, shared, per_job, common)
+                params = _to_host(program.params(state))
+                evals(segment, env_steps, [jax.tree.map(lambda x, j=j: x[j], params)
+                                           for j in range(len(chunk))])
+                if progress:
+                    print(f"[walkerjax] sweep: eval after segment {segment}: returns "
+                          + " ".join(f"{e[-1]['mean_return']:.1f}" for e in evals.evals),
+                          file=sys.stderr, flush=True)
+
+            if evals:
+                evaluate(0, [0] * len(chunk))
             for s in range(c0.num_segments):
                 t = time.perf_counter()
                 per_job, common, m = seg(per_job, common, hps)
@@ -344,7 +363,11 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
                           f"{len(idx)}:", end=" ", file=sys.stderr, flush=True)
                     printer.update({"env_steps": int(m["env_steps"][0, -1]),
                                     "steps_per_second": steps / dt, **_progress(m)})
-                if out_of_time(ahead=dt) and s + 1 < c0.num_segments:
+                ahead = dt + (evals.seconds if evals else 0.0)
+                stop = out_of_time(ahead=ahead) and s + 1 < c0.num_segments
+                if evals and (stop or (s + 1) % c0.eval_every == 0 or s + 1 == c0.num_segments):
+                    evaluate(s + 1, m["env_steps"][:, -1])
+                if stop:
                     print(f"[walkerjax] sweep: another segment of {dt:.0f} s would pass the time "
                           f"limit of {time_limit_s:.0f} s; stopping after segment {s + 1} of "
                           f"{c0.num_segments}", file=sys.stderr, flush=True)
@@ -353,13 +376,15 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
             state = _merge(treedef, shared, per_job, common)   # params are all per-job leaves
             _store(chunk, full, _to_host(program.params(state)) if keep_params else None,
                    per_job_metrics, per_job_params)
+            for j, job in enumerate(chunk):
+                per_job_evals[job] = (evals, j) if evals else None
             if out_dir and lead and any(m is None for m in per_job_metrics):
                 # the jobs finished so far, so a failure later in the sweep keeps them
-                save(_result(jobs, per_job_metrics, per_job_params, keep_params, compile_s,
-                             t_start, run_steps, run_s, len(groups), backends), Path(out_dir), grid)
+                save(_result(jobs, per_job_metrics, per_job_params, per_job_evals, keep_params,
+                             compile_s, t_start, run_steps, run_s, len(groups), backends), Path(out_dir), grid)
 
-    result = _result(jobs, per_job_metrics, per_job_params, keep_params, compile_s, t_start,
-                     run_steps, run_s, len(groups), backends)
+    result = _result(jobs, per_job_metrics, per_job_params, per_job_evals, keep_params,
+                     compile_s, t_start, run_steps, run_s, len(groups), backends)
     if out_dir and lead:
         save(result, Path(out_dir), grid)
     return result
@@ -373,12 +398,14 @@ def _store(chunk, metrics, params, per_job_metrics, per_job_params) -> None:
             per_job_params[job] = jax.tree.map(lambda x, j=j: x[j], params)
 
 
-def _result(jobs, per_job_metrics, per_job_params, keep_params, compile_s, t_start, run_steps,
-            run_s, programs, backends) -> SweepResult:
+def _result(jobs, per_job_metrics, per_job_params, per_job_evals, keep_params, compile_s,
+            t_start, run_steps, run_s, programs, backends) -> SweepResult:
     """The SweepResult of the jobs with metrics (all of them once the sweep is done)."""
     done = [i for i, m in enumerate(per_job_metrics) if m is not None]
+    evaluated = [per_job_evals[i] for i in done]
+    with_evals = bool(done) and all(e is not None for e in evaluated)
     rows = []
-    for i in done:
+    for i, ev in zip(done, evaluated):
         m = per_job_metrics[i]
         row = dict(jobs[i][0])
         if "env_steps" in m:
@@ -387,12 +414,20 @@ def _result(jobs, per_job_metrics, per_job_params, keep_params, compile_s, t_sta
         else:       # algo="bc" (cloning happens in init): the held-out fit of the cloned policy
             row.update({"final_bc_test_loss": float(m["bc_test_loss"][-1]),
                         "bc_test_r2": float(np.mean(m["bc_test_r2"]))})
+        if ev is not None:
+            best = best_of(ev[0].evals[ev[1]])
+            row.update({"best_eval_return": best["mean_return"],
+                        "best_eval_segment": best["segment"],
+                        "best_eval_env_steps": best["env_steps"]})
         rows.append(row)
     return SweepResult(rows, [per_job_metrics[i] for i in done], [jobs[i][1] for i in done],
                        compile_s, time.perf_counter() - t_start,
                        run_steps / run_s if run_s else float("nan"), programs,
                        [per_job_params[i] for i in done] if keep_params else None,
-                       tuple(sorted(backends)))
+                       tuple(sorted(backends)),
+                       [ev.evals[j] for ev, j in evaluated] if with_evals else None,
+                       [ev.best_params[j] for ev, j in evaluated]
+                       if with_evals and keep_params else None)
 
 
 def _progress(m: dict, max_jobs: int = 16) -> dict:
@@ -419,6 +454,7 @@ def save(result: SweepResult, out: Path, grid: Mapping[str, Sequence[Any]]) -> N
     meta = {"rows": result.rows, "compile_seconds": result.compile_seconds,
             "wall_seconds": result.wall_seconds, "steps_per_second": result.steps_per_second,
             "programs": result.programs, "grid": {k: list(v) for k, v in grid.items()},
+            **({"evals": result.evals} if result.evals is not None else {}),
             "base_config": result.configs[0].to_dict(),
             "run_info": dict(run_info(), physics_backend=", ".join(result.physics_backends))}
     write_json(out / "sweep.json", meta, default=str)

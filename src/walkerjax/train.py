@@ -13,7 +13,7 @@ from typing import Any, Callable
 import jax
 import numpy as np
 
-from walkerjax import checkpoint as ckpt, loggers, normalization
+from walkerjax import best_on_eval, checkpoint as ckpt, loggers, normalization
 from walkerjax.best_on_eval import BestOnEval
 from walkerjax.config import ConfigError, TrainConfig
 from walkerjax.config_io import read_mapping
@@ -336,15 +336,20 @@ def _load_params(program: Program, run_dir: Path, name: str = "params") -> dict:
     return params
 
 
-def save_run(config: TrainConfig, params: dict | None, out: str | Path) -> Path:
-    """Writes a run directory: ``config.json`` and, with ``params``, ``params/`` (orbax). Such a
-    directory is what :func:`load_run`, ``walkerjax eval`` and ``init_from`` read; a sweep job's
-    ``(config, params)`` becomes one this way."""
+def save_run(config: TrainConfig, params: dict | None, out: str | Path,
+             best: tuple[dict, list[dict]] | None = None) -> Path:
+    """Writes a run directory: ``config.json`` and, with ``params``, ``params/`` (orbax); with
+    ``best=(best_params, evals)`` also ``best_params/`` and ``evals.json``, as a run trained with
+    ``eval_every`` has them. Such a directory is what :func:`load_run`, ``walkerjax eval`` and
+    ``init_from`` read; a sweep job's ``(config, params)`` becomes one this way."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "config.json", config.to_dict(), default=str)
     if params is not None:
         ckpt.save_params(out, params)
+    if best is not None:
+        ckpt.save_params(out, best[0], best_on_eval.BEST_DIR)
+        best_on_eval.write_evals(out, config.eval_episodes, best[1])
     return out
 
 
