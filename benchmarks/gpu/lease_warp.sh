@@ -11,7 +11,7 @@ python3 -c "import warp, mujoco, mujoco_warp, jax; print('warp', warp.config.ver
 quiet() { grep -v -i -e warn -e "^Module " ; }
 timeout "${CHECK_S:-170}" python3 benchmarks/warp_gpu_check.py --jobs 4 --num-envs 1024 2>&1 | quiet | tee "$OUT/warp_gpu_check.log"
 timeout "${ENV_S:-170}" python3 benchmarks/env_throughput.py --envs bipedal_walker_hardcore --backends jax warp \
-  --batches 16384 65536 --steps 100 --solver 4/8 2>&1 | quiet | tee "$OUT/env_throughput.log"
-timeout "${BENCH_S:-200}" python3 -m walkerjax bench --envs passive_walker --backends jax warp --batches 4096 \
-  --jobs 4 --no-brax --no-native --out "$OUT/bench" 2>&1 | quiet | tee "$OUT/bench.log"
+  --batches ${ENV_BATCHES:-16384 65536} --steps 100 --solver 4/8 2>&1 | quiet | tee "$OUT/env_throughput.log"
+timeout "${BENCH_S:-200}" python3 -m walkerjax bench --envs passive_walker --backends warp jax --batches 4096 \
+  --jobs 4 --no-brax --no-native ${BENCH_ARGS:-} --out "$OUT/bench" 2>&1 | quiet | tee "$OUT/bench.log"
 ls -la "$OUT"
