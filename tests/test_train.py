@@ -40,7 +40,7 @@ from walkerjax import checkpoint as ckpt
 from walkerjax import normalization, rollout
 from walkerjax.algos import base, ppo
 from walkerjax.algos.ppo import PPOBatch
-from walkerjax.config import TrainConfig
+from walkerjax.config import ConfigError, TrainConfig
 from walkerjax.config_io import from_dict
 from walkerjax.sweep import sweep
 from walkerjax.train import WarmStartError, load_run, load_warm_start, train
@@ -325,6 +325,23 @@ def test_sweep_time_limit_does_not_start_a_segment_that_would_end_past_it(monkey
     monkeypatch.setattr(sweep_module, "compile_once", compile_once)
     res = sweep(BASE, {"seed": [0]}, progress=False, time_limit_s=limit)
     assert res.rows[0]["env_steps"] == 512 * segments
+
+
+def test_sweep_of_several_jobs_keeps_off_warp_where_its_jobs_cannot_share_the_worlds(monkeypatch):
+    """On a GPU (simulated here) several jobs on MuJoCo Warp crashed: "auto" then picks MJX-JAX
+    for them, an explicit backend="warp" is refused before anything compiles; one job, or Warp's
+    CPU device (this machine), is left as asked."""
+    sweep_module = importlib.import_module("walkerjax.sweep")
+    auto, warp = BASE.replace(backend="auto"), BASE.replace(backend="warp")
+    assert sweep_module._physics_for_jobs(warp, 2) is warp          # CPU: the Warp CPU device
+    monkeypatch.setattr(sweep_module, "_warp_jobs_run_here", lambda: False)
+    monkeypatch.setattr(sweep_module, "resolve_backend",
+                        lambda env, backend, **kw: "warp" if backend == "auto" else backend)
+    assert sweep_module._physics_for_jobs(auto, 2).backend == "jax"
+    assert sweep_module._physics_for_jobs(auto, 1) is auto
+    assert sweep_module._physics_for_jobs(BASE, 2) is BASE          # backend="mujoco" stays
+    with pytest.raises(ConfigError, match="backend='warp' is invalid for a sweep of 2 jobs"):
+        sweep(warp, {"seed": [0, 1]}, progress=False)
 
 
 def test_sweep_best_on_eval_keeps_each_jobs_best_params():

@@ -33,7 +33,7 @@ from typing import Callable, Sequence
 import jax
 import numpy as np
 
-from walkerjax.config import TrainConfig
+from walkerjax.config import ConfigError, TrainConfig
 from walkerjax.envs import make_env, resolve_backend, step_batch, supports_native
 from walkerjax.reporting import run_info
 
@@ -215,7 +215,11 @@ def run(envs: Sequence[str] = ("passive_walker",), backends: Sequence[str] = ("a
                     add({**base, "kind": "brax ppo", **row,
                          "walkerjax_speedup": steady / row["env_steps_per_s"]})
                 if jobs > 1 and batch % jobs == 0:
-                    swept = train_rate(cfg.replace(num_envs=batch // jobs), jobs)
+                    try:
+                        swept = train_rate(cfg.replace(num_envs=batch // jobs), jobs)
+                    except ConfigError as e:     # e.g. several jobs on MuJoCo Warp on a GPU
+                        add({**base, "kind": "sweep", "jobs": jobs, "unavailable": str(e)})
+                        continue
                     add({**base, "kind": "sweep", "jobs": jobs, **swept,
                          "vs_one_job": swept["env_steps_per_s"] / steady})
         if native:

@@ -33,6 +33,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from walkerjax.best_on_eval import JobsOnEval, best_of
 from walkerjax.config import NUMERIC_FIELDS, ConfigError, HParams, TrainConfig
 from walkerjax.config_io import from_dict
+from walkerjax.envs import resolve_backend
 from walkerjax.envs.wrappers import JOB_AXIS
 from walkerjax.reporting import ProgressPrinter, run_info, write_json
 from walkerjax.train import compile_once, load_warm_start
@@ -294,7 +295,10 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
 
     for g, idx in enumerate(groups.values()):
         size = chunk_size or len(idx)
-        first = jobs[idx[0]][1]
+        first = _physics_for_jobs(jobs[idx[0]][1], -(-min(size, len(idx)) // n_dev))
+        if first.backend != jobs[idx[0]][1].backend:     # what they run on, also when evaluated
+            for i in idx:
+                jobs[i] = (jobs[i][0], jobs[i][1].replace(backend=first.backend))
         # MuJoCo Warp's shared buffers hold every world of a device's jobs
         worlds = -(-min(size, len(idx)) // n_dev) * first.num_envs
         program = Program(first, warp_worlds=worlds)
@@ -388,6 +392,30 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
     if out_dir and lead:
         save(result, Path(out_dir), grid)
     return result
+
+
+def _warp_jobs_run_here() -> bool:
+    """Whether several jobs can share MuJoCo Warp's worlds on this machine: on Warp's CPU device
+    (tests/test_warp_backend.py), not on CUDA, where the sweep's init ended in
+    CUDA_ERROR_ILLEGAL_ADDRESS (4 jobs x 1,024 envs, one H100, 2026-12-23; one job trains)."""
+    return jax.default_backend() != "gpu"
+
+
+def _physics_for_jobs(config: TrainConfig, jobs: int) -> TrainConfig:
+    """``config`` with the backend its ``jobs`` jobs per device run on: ``"auto"`` that would pick
+    MuJoCo Warp for several jobs where they cannot share its worlds picks MJX-JAX instead; an
+    explicit ``backend="warp"`` there is a :class:`ConfigError` that says what to do."""
+    if jobs < 2 or _warp_jobs_run_here():
+        return config
+    backend = resolve_backend(config.env, config.backend, **config.env_overrides)
+    if backend != "warp":
+        return config
+    if config.backend == "auto":
+        return config.replace(backend="jax")
+    raise ConfigError(f"backend='warp' is invalid for a sweep of {jobs} jobs per device on a GPU: "
+                      "several jobs sharing MuJoCo Warp's worlds crash on CUDA (illegal memory "
+                      "access in the sweep's init). Set backend='jax' (or 'auto', which picks it "
+                      "here), or train the jobs one by one with train()")
 
 
 def _store(chunk, metrics, params, per_job_metrics, per_job_params) -> None:
