@@ -19,6 +19,7 @@ import numpy as np
 from common import write
 
 import walkerjax as wj
+from walkerjax.bench import expert_qpos
 
 CURVES = ("rollout_reward", "value_loss", "policy_loss")
 
@@ -43,19 +44,7 @@ def sweep_vs_alone(jobs: int, num_envs: int, rollout_length: int) -> dict:
 
 
 def bipedal_tracking(worlds: int, steps: int = 40) -> dict:
-    def run(backend):
-        env = wj.make_env("bipedal_walker", backend=backend, warp_worlds=worlds, auto_reset=False)
-        expert = jax.vmap(env.unwrapped.expert_action)
-
-        @jax.jit
-        def go(keys):
-            def body(s, _):
-                s = jax.vmap(env.step)(s, expert(s))
-                return s, s.pipeline_state.qpos
-            return jax.lax.scan(body, jax.vmap(env.reset)(keys), None, length=steps)[1]
-        return np.asarray(go(jax.random.split(jax.random.PRNGKey(0), worlds)))
-
-    q_jax, q_warp = run("jax"), run("warp")
+    q_jax, q_warp = (expert_qpos("bipedal_walker", b, worlds, steps) for b in ("jax", "warp"))
     diff = np.abs(q_warp - q_jax).max(axis=(1, 2))
     return {"worlds": worlds, "steps": steps, "max_abs_dqpos_after_10": float(diff[9]),
             "max_abs_dqpos_after_40": float(diff[-1])}

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import walkerjax as wj
+from walkerjax.bench import expert_qpos
 
 pytest.importorskip("warp")
 
@@ -46,19 +47,7 @@ def test_warp_worlds_must_be_positive():
 def test_bipedal_walker_on_warp_tracks_jax_backend():
     """The BipedalWalker's per-step model (motor torque caps as clutch frictionloss) and mocap
     contact slots reach MuJoCo Warp unchanged: 40 heuristic steps, 4 worlds, both backends."""
-    def run(backend):
-        env = wj.make_env("bipedal_walker", backend=backend, warp_worlds=N_ENVS, auto_reset=False)
-        expert = jax.vmap(env.unwrapped.expert_action)
-
-        @jax.jit
-        def go(keys):
-            def body(s, _):
-                s = jax.vmap(env.step)(s, expert(s))
-                return s, s.pipeline_state.qpos
-            return jax.lax.scan(body, jax.vmap(env.reset)(keys), None, length=40)[1]
-        return np.asarray(go(jax.random.split(jax.random.PRNGKey(0), N_ENVS)))
-
-    q_jax, q_warp = run("jax"), run("warp")
+    q_jax, q_warp = (expert_qpos("bipedal_walker", b, N_ENVS, 40) for b in ("jax", "warp"))
     from walkerjax.envs.bipedal_walker import joint_angles
     swing = np.abs(joint_angles(q_jax[-1]) - joint_angles(q_jax[0])).max(-1)
     assert np.all(swing > 0.3)          # the heuristic lifted and swung a leg in every world

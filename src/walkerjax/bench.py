@@ -74,6 +74,21 @@ def physics_rate(env_name: str, backend: str, batch: int, steps: int, repeats: i
             "compile_s": compile_s}
 
 
+def expert_qpos(env_name: str, backend: str, worlds: int, steps: int, **env_options) -> np.ndarray:
+    """Joint positions ``(steps, worlds, nq)`` of ``worlds`` envs driven by the env's expert from
+    the resets of PRNG key 0, without auto-reset: the trajectory backends are compared on."""
+    env = make_env(env_name, backend=backend, warp_worlds=worlds, auto_reset=False, **env_options)
+    expert = jax.vmap(env.unwrapped.expert_action)
+
+    @jax.jit
+    def run(keys):
+        def body(s, _):
+            s = jax.vmap(env.step)(s, expert(s))
+            return s, s.pipeline_state.qpos
+        return jax.lax.scan(body, jax.vmap(env.reset)(keys), None, length=steps)[1]
+    return np.asarray(run(jax.random.split(jax.random.PRNGKey(0), worlds)))
+
+
 def native_rate(env_name: str, batch: int, steps: int) -> dict:
     """C MuJoCo alone: ``mujoco.rollout`` of ``batch`` copies of the env's model from its default
     state with zero controls, on every CPU thread; ``{"unavailable": why}`` for an env without
