@@ -247,7 +247,12 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
     where they were) and chunks not yet begun are left out of the result. With ``algo="bc"``
     each job is only the behaviour cloning (run in the compiled init, whose time then counts as
     compile time); its metrics are the BC curves and its row holds ``final_bc_test_loss`` and
-    ``bc_test_r2`` (mean over action dimensions) instead of returns.
+    ``bc_test_r2`` (mean over action dimensions) instead of returns. With ``eval_every`` (best-on-eval,
+    :class:`walkerjax.best_on_eval.JobsOnEval`) the jobs of a chunk are evaluated side by side
+    before training, every ``eval_every`` segments and after the last one run; the result holds
+    each job's evaluations (``evals``) and, with ``keep_params``, its best params
+    (``best_params``), and each row its best evaluation (``best_eval_*``). On a GPU a chunk of
+    several jobs per device does not run on MuJoCo Warp (:func:`_physics_for_jobs`).
 
     Several devices on one host: ``devices=None`` (the default) uses all of
     ``jax.local_devices()``; pass ``jax.local_devices()[:k]`` for fewer. A list of one device
@@ -286,7 +291,7 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
 
     per_job_metrics: list[dict | None] = [None] * len(jobs)
     per_job_params: list[dict | None] = [None] * len(jobs)
-    per_job_evals: list[JobsOnEval | None] = [None] * len(jobs)   # (chunk evaluator, index)
+    per_job_evals: list[tuple[JobsOnEval, int] | None] = [None] * len(jobs)  # (evaluator, index)
     compile_s, run_s, run_steps = 0.0, 0.0, 0
     backends: set[str] = set()
 
@@ -385,7 +390,8 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
             if out_dir and lead and any(m is None for m in per_job_metrics):
                 # the jobs finished so far, so a failure later in the sweep keeps them
                 save(_result(jobs, per_job_metrics, per_job_params, per_job_evals, keep_params,
-                             compile_s, t_start, run_steps, run_s, len(groups), backends), Path(out_dir), grid)
+                             compile_s, t_start, run_steps, run_s, len(groups), backends),
+                     Path(out_dir), grid)
 
     result = _result(jobs, per_job_metrics, per_job_params, per_job_evals, keep_params,
                      compile_s, t_start, run_steps, run_s, len(groups), backends)
