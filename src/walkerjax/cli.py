@@ -498,9 +498,8 @@ def _add_evaluations(res, episodes: int) -> None:
     best-on-eval (``eval_every``) that of its best params too (``eval_best_*``)."""
     log(f"evaluating {len(res.rows)} jobs x {episodes} deterministic episodes")
     t = time.perf_counter()
-    for which, prefix in (("final", "eval_"), ("best", "eval_best_")):
-        if which == "best" and not res.best_params:
-            break
+    policies = [("final", "eval_")] + ([("best", "eval_best_")] if res.best_params else [])
+    for which, prefix in policies:
         for row, summary in zip(res.rows, res.evaluate(episodes=episodes, which=which)):
             row.update({prefix + col[len("eval_"):]: summary[key]
                         for col, key in EVAL_COLUMNS.items() if key in summary})

@@ -300,12 +300,13 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
 
     for g, idx in enumerate(groups.values()):
         size = chunk_size or len(idx)
-        first = _physics_for_jobs(jobs[idx[0]][1], -(-min(size, len(idx)) // n_dev))
+        per_device = -(-min(size, len(idx)) // n_dev)     # jobs per device in a chunk
+        first = _physics_for_jobs(jobs[idx[0]][1], per_device)
         if first.backend != jobs[idx[0]][1].backend:     # what they run on, also when evaluated
             for i in idx:
                 jobs[i] = (jobs[i][0], jobs[i][1].replace(backend=first.backend))
         # MuJoCo Warp's shared buffers hold every world of a device's jobs
-        worlds = -(-min(size, len(idx)) // n_dev) * first.num_envs
+        worlds = per_device * first.num_envs
         program = Program(first, warp_worlds=worlds)
         where = (tuple(d.id for d in mesh.devices.flat), worlds)   # what else the programs depend on
         backends.add(program.backend)
