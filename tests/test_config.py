@@ -281,7 +281,7 @@ OTHER_VALUE = dict(learning_rate=1e-3, clip_eps=0.3, clip_eps_final=0.05, vf_coe
                    ent_coef=0.02, ent_coef_final=0.004, gamma=0.97, gae_lambda=0.9,
                    max_grad_norm=2.0, reward_scale=3.0, reward_clip=4.0, beta0=0.7,
                    beta_decay=0.25, max_kl=0.02, cg_damping=0.3, backtrack_coef=0.6,
-                   bc_learning_rate=3e-3)
+                   bc_learning_rate=3e-3, std_scale=0.5, std_scale_final=0.2)
 
 
 def test_every_float_hyperparameter_of_the_config_is_a_numeric_field():
@@ -340,14 +340,15 @@ def test_every_numeric_field_reaches_the_training_program(monkeypatch):
     the TRPO segment and behaviour cloning: each numeric field is read by the program of the
     algorithm it belongs to, as a traced input (a field read from the static config instead
     would be a constant of the program: a sweep would give every job the first job's value).
-    The env reset, the rollout and the expert data read no hyperparameter; stand-ins of their
-    shapes spare tracing MJX."""
+    Stand-ins of the env reset, the rollout and the expert data (which read no hyperparameter
+    but the rollout's std factor, an argument here) spare tracing MJX."""
     tiny = TrainConfig(env="passive_walker", num_envs=2, rollout_length=2, minibatches=1,
                        epochs=1, total_steps=4, segments=1, policy_hidden=(4,), value_hidden=(4,),
                        bc_steps=8, bc_batch_size=4, bc_epochs=1)
     key = jax.random.PRNGKey(0)
     ppo = Program(tiny.replace(lr_schedule="linear", ent_schedule="cosine",
-                               clip_schedule="linear", normalize_reward=True))
+                               clip_schedule="linear", std_schedule="linear",
+                               normalize_reward=True))
     trpo = Program(tiny.replace(algo="trpo"))
     n_obs, n_act = ppo.env.observation_size, ppo.env.action_size
     z = lambda *shape: jnp.zeros((tiny.rollout_length, tiny.num_envs, *shape))  # noqa: E731
@@ -356,7 +357,7 @@ def test_every_numeric_field_reaches_the_training_program(monkeypatch):
                       expert_action=z(n_act), completed={k: z() for k in ("return", "length",
                                                                          "distance")},
                       nonfinite=z())
-    monkeypatch.setattr(rollout, "rollout", lambda program, ts: (ts, traj))
+    monkeypatch.setattr(rollout, "rollout", lambda program, ts, std_scale: (ts, traj))
     for program in (ppo, trpo):
         monkeypatch.setattr(program.env, "reset", lambda k: jnp.zeros(()))   # the env state
     monkeypatch.setattr(rollout, "collect_expert",
@@ -366,7 +367,7 @@ def test_every_numeric_field_reaches_the_training_program(monkeypatch):
     common = {"learning_rate", "max_grad_norm", "gamma", "gae_lambda", "reward_scale"}
     assert _hparams_read_by(ppo.run_segment, state, hp) == common | {
         "clip_eps", "clip_eps_final", "vf_coef", "ent_coef", "ent_coef_final", "reward_clip",
-        "beta0", "beta_decay"}
+        "beta0", "beta_decay", "std_scale", "std_scale_final"}
     # TRPO's state: the same but for the optimiser, which trains the value net only
     state = state._replace(opt_state=jax.eval_shape(adam(1.0, 1.0).init, state.value))
     assert _hparams_read_by(trpo.run_segment, state, hp) == common | {

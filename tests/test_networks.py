@@ -133,6 +133,18 @@ def test_squashed_log_prob_stable_for_large_raw():
     np.testing.assert_allclose(got, ref, rtol=1e-5)
 
 
+def test_widened_distribution_scales_the_std_and_keeps_the_mean():
+    loc, std = np.array([0.5, -2.0]), np.array([0.3, 1.5])
+    for squash in (False, True):
+        d = make_dist(loc, std, squash).widened(0.25)
+        raw = jax.vmap(d.sample)(jax.random.split(KEY, 40000))
+        np.testing.assert_allclose(raw.std(0), 0.25 * std, rtol=0.02)
+        np.testing.assert_allclose(d.mode(), np.tanh(loc) if squash else loc, rtol=1e-6)
+        ref = make_dist(loc, 0.25 * std, squash)
+        np.testing.assert_allclose(jax.vmap(d.log_prob)(raw[:100]),
+                                   jax.vmap(ref.log_prob)(raw[:100]), rtol=1e-5)
+
+
 def test_sample_moments_and_postprocess():
     loc, std = np.array([0.5, -2.0]), np.array([0.3, 1.5])
     for squash in (False, True):

@@ -619,15 +619,16 @@ def test_reward_normalisation_keeps_raw_episode_metrics(norm_run, base_run):
 
 
 @pytest.mark.parametrize("kind", ["linear", "cosine"])
-def test_ppo_receives_the_scheduled_clip_eps(kind, monkeypatch):
+def test_ppo_receives_the_scheduled_clip_eps_and_std_scale(kind, monkeypatch):
     seen_by_loss = ppo.ppo_loss
 
-    def spy(*args, clip_eps, **kwargs):       # reports the clip epsilon the PPO loss was given
-        loss, metrics = seen_by_loss(*args, clip_eps=clip_eps, **kwargs)
-        return loss, dict(metrics, loss_clip_eps=clip_eps)
+    def spy(*args, clip_eps, std_scale, **kwargs):   # reports what the PPO loss was given
+        loss, metrics = seen_by_loss(*args, clip_eps=clip_eps, std_scale=std_scale, **kwargs)
+        return loss, dict(metrics, loss_clip_eps=clip_eps, loss_std_scale=std_scale)
 
     monkeypatch.setattr(ppo, "ppo_loss", spy)
-    program = Program(BASE.replace(clip_schedule=kind, clip_eps=0.3, clip_eps_final=0.1))
+    program = Program(BASE.replace(clip_schedule=kind, clip_eps=0.3, clip_eps_final=0.1,
+                                   std_schedule=kind, std_scale=1.0, std_scale_final=0.2))
     hp = program.config.hparams()
     policy, value = (eqx.filter(m, eqx.is_array)
                      for m in program._make_networks(jax.random.PRNGKey(0)))
@@ -638,12 +639,29 @@ def test_ppo_receives_the_scheduled_clip_eps(kind, monkeypatch):
                      jax.random.normal(k[2], (n,)) - 3, jax.random.normal(k[3], (n,)),
                      jnp.zeros(n), jnp.zeros((n, 3)))
     update = jax.jit(lambda p: ppo.update(program, ts, batch, hp, hp.learning_rate, p, k[0])[1])
-    for p, closed_form in ((0.0, 0.3), (0.5, 0.2), (1.0, 0.1)):   # start, middle, end
+    for p, clip, widen in ((0.0, 0.3, 1.0), (0.5, 0.2, 0.6), (1.0, 0.1, 0.2)):   # start, middle, end
         if kind == "cosine":
-            closed_form = 0.1 + (0.3 - 0.1) * 0.5 * (1 + math.cos(math.pi * p))
+            clip = 0.1 + (0.3 - 0.1) * 0.5 * (1 + math.cos(math.pi * p))
+            widen = 0.2 + (1.0 - 0.2) * 0.5 * (1 + math.cos(math.pi * p))
         m = update(jnp.float32(p))
-        np.testing.assert_allclose(m["loss_clip_eps"], closed_form, rtol=1e-6, err_msg=str(p))
-        np.testing.assert_allclose(m["clip_eps"], closed_form, rtol=1e-6, err_msg=str(p))
+        for name, closed_form in (("clip_eps", clip), ("std_scale", widen)):
+            np.testing.assert_allclose(m["loss_" + name], closed_form, rtol=1e-6, err_msg=str(p))
+            np.testing.assert_allclose(m[name], closed_form, rtol=1e-6, err_msg=str(p))
+
+
+def test_rollout_samples_with_the_policys_std_times_std_scale():
+    """The rollout's actions scatter around the policy mean by std x std_scale, and their log
+    probabilities are those of that widened distribution (what the PPO ratio divides by)."""
+    program = Program(BASE)
+    state, _ = jax.jit(program.init)(jax.random.PRNGKey(0), program.config.hparams())
+    policy = program.policy(state.policy)
+    for scale in (0.3, 1.0):
+        _, traj = jax.jit(lambda s: rollout.rollout(program, s, scale))(state)
+        dist = jax.vmap(jax.vmap(policy.dist))(traj.obs)
+        z = (traj.raw_action - dist.loc) / jnp.exp(dist.log_std)
+        assert abs(float(jnp.std(z)) / scale - 1.0) < 0.15, (scale, float(jnp.std(z)))
+        np.testing.assert_allclose(traj.log_prob, dist.widened(scale).log_prob(traj.raw_action),
+                                   rtol=1e-5, atol=1e-5)
 
 
 def test_ppo_update_moves_the_policy_towards_positive_advantages():

@@ -176,6 +176,7 @@ class TrainConfig:
     lr_schedule: str = static("constant", _SCHEDULE)
     ent_schedule: str = static("constant", _SCHEDULE, "ppo")    # entropy coefficient from ent_coef to ent_coef_final
     clip_schedule: str = static("constant", _SCHEDULE, "ppo")   # PPO clip epsilon from clip_eps to clip_eps_final
+    std_schedule: str = static("constant", _SCHEDULE, "ppo")    # factor on the policy's std from std_scale to std_scale_final
     beta_schedule: str = static("linear", _choice(BETA_SCHEDULES), "ppo")
     # --- TRPO ----------------------------------------------------------------------------------------
     cg_iters: int = static(10, _POSITIVE_INT, "trpo")
@@ -195,6 +196,8 @@ class TrainConfig:
     learning_rate: float = traced(3e-4, _number(0, open_low=True))
     clip_eps: float = traced(0.2, _number(0, open_low=True), "ppo")
     clip_eps_final: float = traced(0.0, _number(0), "ppo")      # at the end of a linear / cosine clip_schedule
+    std_scale: float = traced(1.0, _number(0, open_low=True), "ppo")         # PPO samples and scores actions with std x this
+    std_scale_final: float = traced(1.0, _number(0, open_low=True), "ppo")   # at the end of a linear / cosine std_schedule
     vf_coef: float = traced(0.5, _number(0), "ppo")
     ent_coef: float = traced(1e-3, _number(0), "ppo")
     ent_coef_final: float = traced(1e-3, _number(0), "ppo")

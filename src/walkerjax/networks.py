@@ -120,6 +120,10 @@ class Distribution(eqx.Module):
         """Deterministic env-space action ``postprocess(loc)``."""
         return self.postprocess(self.loc)
 
+    def widened(self, factor: float | jax.Array) -> Distribution:
+        """The same mean with the std multiplied by ``factor`` (PPO's ``std_scale``)."""
+        return Distribution(self.loc, self.log_std + jnp.log(factor), self.squash)
+
     def kl(self, other: Distribution) -> jax.Array:
         """Closed-form ``KL(self || other)`` of the underlying Gaussians.
 

@@ -32,8 +32,9 @@ class Transition(NamedTuple):
     nonfinite: jax.Array           # 1 where the step diverged and the env was reset (no learning)
 
 
-def rollout(program, ts):
-    """``rollout_length`` steps of the auto-reset envs, actions sampled from the policy.
+def rollout(program, ts, std_scale=1.0):
+    """``rollout_length`` steps of the auto-reset envs, actions sampled from the policy with its
+    std multiplied by ``std_scale`` (log-probabilities of that distribution).
 
     Returns the TrainState ``ts`` with the envs and key advanced, and the :class:`Transition`
     stack. ``next_value`` values the true next observation (before any auto-reset) so GAE
@@ -49,7 +50,7 @@ def rollout(program, ts):
     def body(carry, key):
         env_state = carry
         obs = norm(env_state.obs)
-        dist = jax.vmap(policy.dist)(obs)
+        dist = jax.vmap(policy.dist)(obs).widened(std_scale)
         raw = jax.vmap(lambda d, k: d.sample(k))(dist, jax.random.split(key, c.num_envs))
         logp = jax.vmap(lambda d, r: d.log_prob(r))(dist, raw)
         action = jax.vmap(lambda d, r: d.postprocess(r))(dist, raw)

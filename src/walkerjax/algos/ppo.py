@@ -65,6 +65,7 @@ def ppo_loss(
     vf_coef: float | jax.Array,
     ent_coef: float | jax.Array,
     imitation_coef: float | jax.Array,
+    std_scale: float | jax.Array = 1.0,
     normalize_advantage: bool = True,
 ) -> tuple[jax.Array, dict[str, jax.Array]]:
     """Total PPO loss and diagnostics for one minibatch.
@@ -72,13 +73,14 @@ def ppo_loss(
     ``total = policy_loss + vf_coef * value_loss - ent_coef * entropy
     + imitation_coef * imitation_loss``, where the imitation loss is the mean
     squared distance between the deterministic action ``dist.mode()`` and
-    ``batch.expert_action``. Coefficients may be traced scalars;
+    ``batch.expert_action``. The policy's std is multiplied by ``std_scale``, the factor the
+    rollout sampled with (so the ratio compares like with like). Coefficients may be traced scalars;
     ``normalize_advantage`` (standardise advantages within the minibatch) must
     be a Python bool. Entropy sample ``i`` uses ``jax.random.split(key, B)[i]``. Every mean is
     over the samples ``batch.weight`` keeps (:func:`weighted_mean`).
     """
     w = batch.weight
-    dist = jax.vmap(policy.dist)(batch.obs)
+    dist = jax.vmap(policy.dist)(batch.obs).widened(std_scale)
     log_ratio = dist.log_prob(batch.raw_action) - batch.log_prob
     ratio = jnp.exp(log_ratio)
 
@@ -124,6 +126,13 @@ def imitation_weight(kind: str, beta0, decay, progress):
     return beta0 * jnp.exp(-progress / decay)
 
 
+def std_scale(config, hp, progress):
+    """The factor on the policy's std that PPO samples and scores actions with at ``progress``:
+    ``std_scale`` to ``std_scale_final`` by ``std_schedule``. Below 1 at the end, the last updates
+    see actions close to the deterministic ones an evaluation takes."""
+    return schedule(config.std_schedule, hp.std_scale, hp.std_scale_final, progress)
+
+
 def init_opt_state(policy, value, hp):
     """Adam over ``(policy, value)``: the PPO loss trains both networks."""
     return adam(hp.max_grad_norm, hp.learning_rate).init((policy, value))
@@ -136,18 +145,20 @@ def update(program, ts, batch: PPOBatch, hp, lr, progress, key):
     ent = schedule(c.ent_schedule, hp.ent_coef, hp.ent_coef_final, progress)
     clip = schedule(c.clip_schedule, hp.clip_eps, hp.clip_eps_final, progress)
     beta = imitation_weight(c.beta_schedule, hp.beta0, hp.beta_decay, progress)
+    widen = std_scale(c, hp, progress)
     tx = adam(hp.max_grad_norm, lr)
 
     def loss_fn(params, mb, k):
         pol, val = params
         return ppo_loss(program.policy(pol), program.value(val), mb, k, clip_eps=clip,
                         vf_coef=hp.vf_coef, ent_coef=ent, imitation_coef=beta,
-                        normalize_advantage=c.normalize_advantage)
+                        std_scale=widen, normalize_advantage=c.normalize_advantage)
 
     (policy, value), opt_state, m, skipped = sgd_epochs(
         (ts.policy, ts.value), ts.opt_state, tx, loss_fn, batch, key, c.epochs, c.minibatches)
     metrics = jax.tree.map(jnp.mean, m)
-    metrics.update(imitation_weight=beta, ent_coef=ent, clip_eps=clip, skipped_updates=skipped)
+    metrics.update(imitation_weight=beta, ent_coef=ent, clip_eps=clip, std_scale=widen,
+                   skipped_updates=skipped)
     return ts._replace(policy=policy, value=value, opt_state=opt_state), metrics
 
 
