@@ -807,6 +807,30 @@ def test_sweep_warm_starts_every_job_from_the_same_params(warm_run, source_dir):
     np.testing.assert_array_equal(a["env_steps"], single["env_steps"])
 
 
+def test_sweep_over_init_from_starts_each_job_from_its_own_run_in_one_program(
+        warm_run, source_dir, warm_dir):
+    """A grid axis over ``init_from``: one compiled program (the source run is an argument of
+    init, stacked over the jobs), each job from its own source. The job from ``source_dir`` is
+    ``warm_run`` again; swapping the two sources swaps the jobs' results exactly and compiles
+    nothing more."""
+    config = warm_config(source_dir)
+    order = [str(source_dir), str(warm_dir)]
+    res = sweep(config, {"init_from": order}, progress=False)
+    assert res.programs == 1
+    a, b = res.metrics
+    for k in ("rollout_reward", "policy_loss", "value_loss", "return_std"):
+        np.testing.assert_allclose(a[k], warm_run.metrics[k], rtol=1e-4, atol=1e-6, err_msg=k)
+    # the second job's first rollout acts with warm_run's (trained) params, not the source's
+    assert not np.allclose(a["rollout_reward"][0], b["rollout_reward"][0], rtol=1e-3)
+    with counting_compiles() as again:
+        swapped = sweep(config.replace(init_from=order[1]), {"init_from": order[::-1]},
+                        progress=False)
+    assert not again, again
+    assert [r["init_from"] for r in swapped.rows] == order[::-1]
+    assert_metrics_equal(swapped.metrics[0], b)
+    assert_metrics_equal(swapped.metrics[1], a)
+
+
 def test_env_steps_stay_exact_past_2_31(base_run):
     """The program counts iterations (int32); env steps are int64 on the host: a state 1e11 env
     steps in (an int32 step count wraps at 2^31 = 2.1e9) reports them exactly."""

@@ -267,6 +267,12 @@ class TrainConfig:
         """The static fields' values: equal keys share one compiled program."""
         return tuple((f, _freeze(getattr(self, f))) for f in STATIC_FIELDS)
 
+    def program_key(self) -> tuple:
+        """:meth:`static_key` with ``init_from`` reduced to whether there is one: the run a warm
+        start reads is an argument of the compiled program, not part of it, so configs that differ
+        only there share one program (and one vmapped sweep group)."""
+        return tuple((f, v is not None) if f == "init_from" else (f, v) for f, v in self.static_key())
+
     def to_dict(self) -> dict:
         return {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
 

@@ -82,7 +82,7 @@ class SweepResult:
             raise ValueError(f"one reset seed per job: {len(self.configs)} jobs, {len(seeds)} seeds")
         groups: dict[tuple, list[int]] = {}
         for j, cfg in enumerate(self.configs):
-            groups.setdefault(cfg.static_key(), []).append(j)
+            groups.setdefault(cfg.program_key(), []).append(j)
         summaries: list = [None] * len(self.configs)
         for members in groups.values():
             program = Program(self.configs[members[0]])
@@ -188,24 +188,37 @@ def _merge(treedef, shared: list[bool], per_job: list, common: list):
 
 
 def _init_program(program: Program, mesh: Mesh):
-    """``init`` over a job axis: jit, on several devices ``shard_map`` over the mesh (keys and
-    hyperparameters split along ``AXIS``; the warm-start params, shared by all jobs, replicated)."""
+    """``init`` over a job axis: jit, on several devices ``shard_map`` over the mesh (keys,
+    hyperparameters and the jobs' warm-start params split along ``AXIS``)."""
     # The jobs' networks are drawn one after another (lax.map): a vmapped orthogonal init is a
     # batched QR, which deadlocks jaxlib 0.10's CPU LAPACK thread pool. The rest of init (behaviour
     # cloning, the env resets) is vmapped over the jobs, except on Warp, whose FFI takes one vmap
     # level (the envs'): there the jobs are initialised one after another.
-    def init(keys, hps, start):
+    def init(keys, hps, starts):
         if program.backend == "warp":
-            return jax.lax.map(lambda a: program.init(*a, start), (keys, hps))
-        starts = jax.lax.map(program.fresh_params, keys) if start is None else start
-        return jax.vmap(program.init, in_axes=(0, 0, None if start is not None else 0),
-                        axis_name=JOB_AXIS)(keys, hps, starts)
+            return jax.lax.map(lambda a: program.init(*a), (keys, hps, starts))
+        starts = jax.lax.map(program.fresh_params, keys) if starts is None else starts
+        return jax.vmap(program.init, axis_name=JOB_AXIS)(keys, hps, starts)
 
     if mesh.devices.size > 1:
         spec = PartitionSpec(AXIS)
-        init = jax.shard_map(init, mesh=mesh, in_specs=(spec, spec, PartitionSpec()),
-                             out_specs=spec, check_vma=False)
+        init = jax.shard_map(init, mesh=mesh, in_specs=(spec, spec, spec), out_specs=spec,
+                             check_vma=False)
     return jax.jit(init)
+
+
+def _warm_starts(program: Program, configs: list[TrainConfig], pad_to: int,
+                 loaded: dict) -> dict | None:
+    """Each job's warm-start params (its ``init_from`` run, read once per run into ``loaded``)
+    stacked along the job axis and padded like :func:`_stack_jobs`; None without warm starts."""
+    if program.config.init_from is None:
+        return None
+    padded = configs + [configs[-1]] * (pad_to - len(configs))
+    for c in padded:
+        if c.init_from not in loaded:
+            loaded[c.init_from] = load_warm_start(program, c.init_from)
+    return jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]),
+                        *[loaded[c.init_from] for c in padded])
 
 
 def _segment_program(program: Program, mesh: Mesh, treedef, shared: list[bool]):
@@ -239,8 +252,9 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
     work. ``job_slice=(i, n)`` runs only the i-th of n contiguous blocks of the grid's jobs
     (see :func:`slice_jobs`); the result then holds only those jobs' rows. ``keep_params`` keeps
     each job's final policy, value and normalisers (``SweepResult.params``, in row order) for
-    evaluation with ``Program(result.configs[j]).act``. With ``init_from`` every job of a group
-    starts from the same params (:func:`walkerjax.train.load_warm_start`). ``time_limit_s``
+    evaluation with ``Program(result.configs[j]).act``. With ``init_from`` each job starts from the
+    params of its own source run (:func:`walkerjax.train.load_warm_start`); jobs that differ
+    only in ``init_from`` (a grid axis over it) share one compiled, vmapped program. ``time_limit_s``
     (seconds from the call, compile included) stops a sweep before a segment that would end past
     it, judged by the duration of the segment just run (a chunk runs at least one): the jobs of that
     chunk keep what they learned so far (their rows report the env steps they did; schedules stay
@@ -287,7 +301,7 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
     progress = progress and lead
     groups: dict[tuple, list[int]] = {}
     for i, (_, cfg) in enumerate(jobs):
-        groups.setdefault(cfg.static_key(), []).append(i)
+        groups.setdefault(cfg.program_key(), []).append(i)
 
     per_job_metrics: list[dict | None] = [None] * len(jobs)
     per_job_params: list[dict | None] = [None] * len(jobs)
@@ -311,14 +325,16 @@ def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=Non
         where = (tuple(d.id for d in mesh.devices.flat), worlds)   # what else the programs depend on
         backends.add(program.backend)
         init_fn = _init_program(program, mesh)
-        warm = _put(load_warm_start(program), mesh, PartitionSpec())   # shared by all jobs
+        loaded: dict[str, dict] = {}     # init_from -> its params
         compiled: dict[int, list] = {}   # padded chunk size -> [init, segment, shared, treedef]
         for start in range(0, len(idx), size):
             if out_of_time() and any(m is not None for m in per_job_metrics):
                 break       # (the first chunk always runs, at least one segment)
             chunk = idx[start:start + size]
             padded = -(-len(chunk) // n_dev) * n_dev
-            keys, hps = _place(_stack_jobs([jobs[i][1] for i in chunk], padded), mesh)
+            configs = [jobs[i][1] for i in chunk]
+            keys, hps, warm = _place((*_stack_jobs(configs, padded),
+                                      _warm_starts(program, configs, padded, loaded)), mesh)
             t = time.perf_counter()
             bc_only = program.config.algo == "bc"
             if padded not in compiled:

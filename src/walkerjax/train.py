@@ -72,11 +72,11 @@ _MAX_PROGRAMS = 8
 def compile_once(program: Program, fn, *args, name: str = "program", extra: tuple = (),
                  log: Callable[[str], None] | None = None, heartbeat_s: float = 30.0):
     """(compiled, seconds): an ahead-of-time compile of ``jax.jit(fn)`` for ``args``, or the
-    compiled program of an earlier call with the same ``name``, ``program`` static key, argument
+    compiled program of an earlier call with the same ``name``, ``program`` key, argument
     types and ``extra`` (then 0 s). With ``log``, a line when a compile starts, one every
     ``heartbeat_s`` seconds while it lasts, one with its time."""
     c = program.config
-    key = (name, c.static_key(), registration(c.env), jax.tree.structure(args),
+    key = (name, c.program_key(), registration(c.env), jax.tree.structure(args),
            tuple(jax.typeof(x) for x in jax.tree.leaves(args)), extra)
     if key in _PROGRAMS:
         _PROGRAMS[key] = _PROGRAMS.pop(key)          # most recently used last
@@ -399,17 +399,18 @@ def warm_start_source(run_dir: str | Path) -> Program:
         raise WarmStartError(f"TrainConfig.init_from={str(run_dir)!r} is invalid: {e}") from None
 
 
-def load_warm_start(program: Program) -> dict | None:
-    """The params of the run ``program.config.init_from`` names (policy, value, obs and reward
-    normaliser statistics), or None without ``init_from``.
+def load_warm_start(program: Program, run_dir: str | Path | None = None) -> dict | None:
+    """The params of the run ``run_dir`` (default: ``program.config.init_from``) names (policy,
+    value, obs and reward normaliser statistics), or None without one.
 
     Only the params travel: the optimiser starts fresh, and the hyperparameters and env are
     ``program.config``'s. Raises :class:`WarmStartError` (one line) when the directory holds no
     finished run, or naming both sides when the two runs' observation or action sizes, networks or
     observation normalisation differ."""
-    if program.config.init_from is None:
+    run_dir = program.config.init_from if run_dir is None else run_dir
+    if run_dir is None:
         return None
-    run_dir = Path(program.config.init_from)
+    run_dir = Path(run_dir)
     source = warm_start_source(run_dir)
     diffs = [f"{name} {get(source)} there vs {get(program)} here"
              for name, get in _WARM_START_KEYS.items() if get(source) != get(program)]
