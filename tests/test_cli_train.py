@@ -17,7 +17,7 @@ import jax
 import numpy as np
 import pytest
 
-from walkerjax.cli import _best_row, main
+from walkerjax.cli import _add_evaluations, _best_row, main
 from walkerjax.config import TrainConfig
 from walkerjax.config_io import from_dict
 
@@ -279,6 +279,30 @@ def test_sweep_best_job_skips_jobs_without_a_finished_episode():
             {"seed": 2, "final_return": 5.0}, {"seed": 3, "final_return": nan}]
     assert _best_row(rows, "final_return")["seed"] == 2    # max() would keep the leading NaN
     assert _best_row([rows[0], rows[3]], "final_return") is None
+
+
+def test_sweep_eval_columns_carry_the_finish_line_statistics():
+    """An env with a finish line (BipedalWalker) reports the finish rate and the return and time
+    of the finished episodes; a sweep row gets each, for the final and the best-on-eval policy,
+    and an env without one (the passive walker) gets none of them."""
+    finish = dict(mean_return=290.0, std_return=40.0, mean_distance=80.0, std_distance=9.0,
+                  fall_rate=0.02, finish_rate=0.9, finish_return=305.0, finish_time_s=21.5)
+
+    class Result:
+        rows = [{"seed": 0}, {"seed": 1}]
+        best_params = [{}, {}]
+
+        def evaluate(self, episodes, which):
+            walker = {k: v for k, v in finish.items() if not k.startswith("finish")}
+            return [dict(finish, mean_return=finish["mean_return"] + (which == "best")), walker]
+
+    res = Result()
+    _add_evaluations(res, episodes=4)
+    bw, walker = res.rows
+    assert bw["eval_finish_time_s"] == bw["eval_best_finish_time_s"] == 21.5
+    assert bw["eval_finish_return"] == 305.0 and bw["eval_finish_rate"] == 0.9
+    assert bw["eval_return"] == 290.0 and bw["eval_best_return"] == 291.0
+    assert walker["eval_return"] == 290.0 and not any("finish" in k for k in walker)
 
 
 # --- usage errors: one line, exit code 2, nothing compiled -------------------------------------

@@ -490,7 +490,7 @@ def cmd_sweep(args) -> int:
 EVAL_COLUMNS = {"eval_return": "mean_return", "eval_return_std": "std_return",
                 "eval_distance": "mean_distance", "eval_distance_std": "std_distance",
                 "eval_fall_rate": "fall_rate", "eval_finish_rate": "finish_rate",
-                "eval_finish_return": "finish_return"}
+                "eval_finish_return": "finish_return", "eval_finish_time_s": "finish_time_s"}
 
 
 def _add_evaluations(res, episodes: int) -> None:
