@@ -281,7 +281,7 @@ OTHER_VALUE = dict(learning_rate=1e-3, clip_eps=0.3, clip_eps_final=0.05, vf_coe
                    ent_coef=0.02, ent_coef_final=0.004, gamma=0.97, gae_lambda=0.9,
                    max_grad_norm=2.0, reward_scale=3.0, reward_clip=4.0, beta0=0.7,
                    beta_decay=0.25, max_kl=0.02, cg_damping=0.3, backtrack_coef=0.6,
-                   bc_learning_rate=3e-3, std_scale=0.5, std_scale_final=0.2)
+                   bc_learning_rate=3e-3, std_scale=0.5, std_scale_final=0.2, value_warmup=0.1)
 
 
 def test_every_float_hyperparameter_of_the_config_is_a_numeric_field():
@@ -367,7 +367,7 @@ def test_every_numeric_field_reaches_the_training_program(monkeypatch):
     common = {"learning_rate", "max_grad_norm", "gamma", "gae_lambda", "reward_scale"}
     assert _hparams_read_by(ppo.run_segment, state, hp) == common | {
         "clip_eps", "clip_eps_final", "vf_coef", "ent_coef", "ent_coef_final", "reward_clip",
-        "beta0", "beta_decay", "std_scale", "std_scale_final"}
+        "beta0", "beta_decay", "std_scale", "std_scale_final", "value_warmup"}
     # TRPO's state: the same but for the optimiser, which trains the value net only
     state = state._replace(opt_state=jax.eval_shape(adam(1.0, 1.0).init, state.value))
     assert _hparams_read_by(trpo.run_segment, state, hp) == common | {

@@ -664,6 +664,37 @@ def test_rollout_samples_with_the_policys_std_times_std_scale():
                                    rtol=1e-5, atol=1e-5)
 
 
+def test_value_warmup_trains_the_value_net_alone_until_its_fraction_of_training():
+    """With ``value_warmup=0.3`` the PPO update before 30 % of training leaves the policy bit for
+    bit as it was (the cloned or transferred policy waits) while the value net learns; from 30 %
+    on, the update is the plain one."""
+    program = Program(BASE)
+    policy, value = (eqx.filter(m, eqx.is_array)
+                     for m in program._make_networks(jax.random.PRNGKey(0)))
+    n, k = BASE.batch_size, jax.random.split(jax.random.PRNGKey(1), 5)
+    batch = PPOBatch(jax.random.normal(k[0], (n, 11)), jax.random.normal(k[1], (n, 3)),
+                     jax.random.normal(k[2], (n,)) - 3, jax.random.normal(k[3], (n,)),
+                     jax.random.normal(k[4], (n,)), jnp.zeros((n, 3)))
+
+    def update(warmup, progress):
+        hp = BASE.replace(value_warmup=warmup).hparams()
+        opt_state = base.adam(hp.max_grad_norm, hp.learning_rate).init((policy, value))
+        ts = TrainState(policy, value, opt_state, *[None] * (len(TrainState._fields) - 3))
+        new, m = jax.jit(lambda p: ppo.update(program, ts, batch, hp, hp.learning_rate, p,
+                                              jax.random.PRNGKey(2)))(jnp.float32(progress))
+        return new, m
+
+    waiting, m = update(0.3, 0.1)
+    plain, _ = update(0.0, 0.1)
+    assert float(m["policy_learns"]) == 0.0
+    assert_trees_equal(waiting.policy, policy)
+    assert not trees_equal(plain.policy, policy)
+    assert not trees_equal(waiting.value, value)      # the critic learns meanwhile
+    learning, m = update(0.3, 0.3)
+    assert float(m["policy_learns"]) == 1.0
+    assert_trees_equal(learning.policy, update(0.0, 0.3)[0].policy)
+
+
 def test_ppo_update_moves_the_policy_towards_positive_advantages():
     """Does the update learn: the compiled PPO update (loss, gradient, Adam: 2 epochs x 2
     minibatches) on a fixed batch at one observation, half the actions with advantage +1 and

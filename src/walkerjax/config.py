@@ -198,6 +198,7 @@ class TrainConfig:
     clip_eps_final: float = traced(0.0, _number(0), "ppo")      # at the end of a linear / cosine clip_schedule
     std_scale: float = traced(1.0, _number(0, open_low=True), "ppo")         # PPO samples and scores actions with std x this
     std_scale_final: float = traced(1.0, _number(0, open_low=True), "ppo")   # at the end of a linear / cosine std_schedule
+    value_warmup: float = traced(0.0, _number(0, 1, open_high=True), "ppo")  # first fraction of training: the value net learns, the policy waits
     vf_coef: float = traced(0.5, _number(0), "ppo")
     ent_coef: float = traced(1e-3, _number(0), "ppo")
     ent_coef_final: float = traced(1e-3, _number(0), "ppo")

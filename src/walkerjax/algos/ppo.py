@@ -66,15 +66,17 @@ def ppo_loss(
     ent_coef: float | jax.Array,
     imitation_coef: float | jax.Array,
     std_scale: float | jax.Array = 1.0,
+    policy_coef: float | jax.Array = 1.0,
     normalize_advantage: bool = True,
 ) -> tuple[jax.Array, dict[str, jax.Array]]:
     """Total PPO loss and diagnostics for one minibatch.
 
-    ``total = policy_loss + vf_coef * value_loss - ent_coef * entropy
-    + imitation_coef * imitation_loss``, where the imitation loss is the mean
+    ``total = policy_coef * (policy_loss - ent_coef * entropy + imitation_coef * imitation_loss)
+    + vf_coef * value_loss``, where the imitation loss is the mean
     squared distance between the deterministic action ``dist.mode()`` and
     ``batch.expert_action``. The policy's std is multiplied by ``std_scale``, the factor the
-    rollout sampled with (so the ratio compares like with like). Coefficients may be traced scalars;
+    rollout sampled with (so the ratio compares like with like). ``policy_coef`` multiplies every
+    term that trains the policy (0 during a value warm-up). Coefficients may be traced scalars;
     ``normalize_advantage`` (standardise advantages within the minibatch) must
     be a Python bool. Entropy sample ``i`` uses ``jax.random.split(key, B)[i]``. Every mean is
     over the samples ``batch.weight`` keeps (:func:`weighted_mean`).
@@ -103,10 +105,8 @@ def ppo_loss(
     )
 
     total = (
-        policy_loss
+        policy_coef * (policy_loss - ent_coef * entropy + imitation_coef * imitation_loss)
         + vf_coef * value_loss
-        - ent_coef * entropy
-        + imitation_coef * imitation_loss
     )
     metrics = {
         "policy_loss": policy_loss,
@@ -146,19 +146,22 @@ def update(program, ts, batch: PPOBatch, hp, lr, progress, key):
     clip = schedule(c.clip_schedule, hp.clip_eps, hp.clip_eps_final, progress)
     beta = imitation_weight(c.beta_schedule, hp.beta0, hp.beta_decay, progress)
     widen = std_scale(c, hp, progress)
+    # value warm-up: a cloned or transferred policy waits until the critic has seen its returns
+    learns = jnp.where(progress >= hp.value_warmup, 1.0, 0.0)
     tx = adam(hp.max_grad_norm, lr)
 
     def loss_fn(params, mb, k):
         pol, val = params
         return ppo_loss(program.policy(pol), program.value(val), mb, k, clip_eps=clip,
                         vf_coef=hp.vf_coef, ent_coef=ent, imitation_coef=beta,
-                        std_scale=widen, normalize_advantage=c.normalize_advantage)
+                        std_scale=widen, policy_coef=learns,
+                        normalize_advantage=c.normalize_advantage)
 
     (policy, value), opt_state, m, skipped = sgd_epochs(
         (ts.policy, ts.value), ts.opt_state, tx, loss_fn, batch, key, c.epochs, c.minibatches)
     metrics = jax.tree.map(jnp.mean, m)
     metrics.update(imitation_weight=beta, ent_coef=ent, clip_eps=clip, std_scale=widen,
-                   skipped_updates=skipped)
+                   policy_learns=learns, skipped_updates=skipped)
     return ts._replace(policy=policy, value=value, opt_state=opt_state), metrics
 
 
