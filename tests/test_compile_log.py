@@ -11,7 +11,7 @@ train_mod = importlib.import_module("walkerjax.train")     # the package exports
 
 def test_compile_logs_start_heartbeat_and_time(monkeypatch):
     monkeypatch.setattr(train_mod, "_PROGRAMS", {})
-    program = types.SimpleNamespace(config=types.SimpleNamespace(static_key=lambda: ("toy",),
+    program = types.SimpleNamespace(config=types.SimpleNamespace(program_key=lambda: ("toy",),
                                                                  env="passive_walker"))
 
     class SlowJit:
@@ -57,7 +57,7 @@ def test_a_name_registered_again_is_compiled_again(monkeypatch):
             return types.SimpleNamespace(compile=lambda: f"compiled {len(compiles)}")
 
     monkeypatch.setattr(train_mod.jax, "jit", CountingJit)
-    program = types.SimpleNamespace(config=types.SimpleNamespace(static_key=lambda: ("toy",),
+    program = types.SimpleNamespace(config=types.SimpleNamespace(program_key=lambda: ("toy",),
                                                                  env="toy"))
     we.register("toy", object, 1.0)
     assert train_mod.compile_once(program, abs, 1.0)[0] == "compiled 1"
