@@ -143,8 +143,7 @@ class Program:
         the observation statistics and episode metrics of the rollout."""
         c = self.config
         progress = ts.iteration.astype(jnp.float32) / self.total_iterations
-        widen = ppo.std_scale(c, hp, progress) if c.algo == "ppo" else 1.0
-        ts, traj = rollout.rollout(self, ts, widen)
+        ts, traj = rollout.rollout(self, ts, self.algorithm.std_scale(c, hp, progress))
         reward = traj.reward
         if c.normalize_reward:      # the training gamma, as RL-Zoo sets VecNormalize's
             reward_stats, returns, reward = normalization.normalize_rewards(

@@ -21,10 +21,13 @@ class Algorithm:
       iteration's :class:`walkerjax.algos.ppo.PPOBatch`; it replaces the ``policy``, ``value`` and
       ``opt_state`` fields of the TrainState ``ts``. ``lr`` is the scheduled learning rate,
       ``progress`` the fraction of training done, both traced scalars.
+    * ``std_scale(config, hp, progress) -> factor``: the factor on the policy's std the rollout
+      samples with (and ``update`` scores with); 1 unless the algorithm schedules one.
     """
 
     init_opt_state: Callable[[Any, Any, Any], Any]
     update: Callable[..., tuple[Any, dict]]
+    std_scale: Callable[[Any, Any, Any], Any] = lambda config, hp, progress: 1.0
 
 
 def adam(max_grad_norm, learning_rate):

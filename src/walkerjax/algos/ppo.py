@@ -165,4 +165,4 @@ def update(program, ts, batch: PPOBatch, hp, lr, progress, key):
     return ts._replace(policy=policy, value=value, opt_state=opt_state), metrics
 
 
-PPO = Algorithm(init_opt_state, update)
+PPO = Algorithm(init_opt_state, update, std_scale)
