@@ -266,7 +266,7 @@ def test_static_key_ignores_seed_numeric_and_output_fields():
     dict(env="go1"), dict(env_overrides={"ctrl_hz": 200}), dict(episode_seconds=1.0),
     dict(bc_init=True), dict(segments=5), dict(normalize_reward=True),
     dict(clip_schedule="linear"), dict(init_from="runs/a"),
-    dict(bc_init=True, freeze_obs_stats=True),
+    dict(bc_init=True, freeze_obs_stats=True), dict(stagger_episodes=True),
 ])
 def test_static_key_differs_for_static_changes(changes):
     base = TrainConfig(env_overrides={"ctrl_hz": 100})

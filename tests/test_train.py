@@ -664,6 +664,34 @@ def test_rollout_samples_with_the_policys_std_times_std_scale():
                                    rtol=1e-5, atol=1e-5)
 
 
+def test_stagger_episodes_ends_each_envs_first_episode_at_its_own_random_step(monkeypatch):
+    """``stagger_episodes``: init sets each env's step counter uniformly in [0, limit), so under
+    the expert (which does not fall in 1 s) env i's first episode is truncated after exactly
+    limit - offset_i control steps and nowhere else; without it every counter starts at 0."""
+    from walkerjax.envs.wrappers import step_batch
+    hp = BASE.hparams()
+    plain = Program(BASE.replace(num_envs=64))
+    state, _ = jax.jit(plain.init)(jax.random.PRNGKey(0), hp)
+    assert not np.asarray(state.env_state.info["steps"]).any()
+    program = Program(BASE.replace(num_envs=64, stagger_episodes=True))
+    state, _ = jax.jit(program.init)(jax.random.PRNGKey(0), hp)
+    offsets = np.asarray(state.env_state.info["steps"])
+    assert offsets.min() >= 0 and offsets.max() < EPISODE_STEPS and len(set(offsets)) >= 20
+    env = program.env
+    step = jax.jit(lambda s: step_batch(env, s, jax.vmap(env.unwrapped.expert_action)(s)))
+    s, truncated_at = state.env_state, np.full(64, -1)
+    for n in range(1, EPISODE_STEPS + 1):
+        s = step(s)
+        trunc = np.asarray(s.info["truncation"]) > 0
+        assert not (trunc & (truncated_at >= 0)).any(), n       # one truncation per env
+        truncated_at[trunc] = n
+        assert not np.asarray(s.done)[~trunc & (truncated_at < 0)].any(), f"a fall at step {n}"
+    np.testing.assert_array_equal(truncated_at, EPISODE_STEPS - offsets)
+    monkeypatch.setattr("walkerjax.evaluation.episode_length", lambda env: None)
+    with pytest.raises(ValueError, match="stagger_episodes=True needs an env with an episode"):
+        Program(BASE.replace(stagger_episodes=True))
+
+
 def test_value_warmup_trains_the_value_net_alone_until_its_fraction_of_training():
     """With ``value_warmup=0.3`` the PPO update before 30 % of training leaves the policy bit for
     bit as it was (the cloned or transferred policy waits) while the value net learns; from 30 %

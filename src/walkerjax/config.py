@@ -156,6 +156,7 @@ class TrainConfig:
     total_steps: int = static(1_000_000, _POSITIVE_INT)   # env (control) steps over all envs
     num_envs: int = static(256, _POSITIVE_INT)
     rollout_length: int = static(32, _POSITIVE_INT)       # control steps per env per iteration
+    stagger_episodes: bool = static(False, _BOOL)         # each env's first episode ends at a random step of its limit
     epochs: int = static(4, _POSITIVE_INT)                # PPO epochs (TRPO: value-function epochs)
     minibatches: int = static(8, _POSITIVE_INT)
     segments: int = static(10, _POSITIVE_INT)             # compiled calls the run is split into (progress/checkpoints)

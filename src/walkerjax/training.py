@@ -79,6 +79,11 @@ class Program:
         policy, value = self._make_networks(jax.random.PRNGKey(0))
         _, self._policy_static = eqx.partition(policy, eqx.is_array)
         _, self._value_static = eqx.partition(value, eqx.is_array)
+        self.episode_limit = evaluation.episode_length(self.env)
+        if c.stagger_episodes and self.episode_limit is None:
+            raise ValueError(f"TrainConfig.stagger_episodes=True needs an env with an episode time "
+                             f"limit; {c.env!r} has none: set episode_seconds, or leave "
+                             "stagger_episodes off")
         self.algorithm = ALGORITHMS[c.algo]
         self.iterations_per_segment = c.iterations_per_segment
         self.total_iterations = c.iterations
@@ -126,11 +131,22 @@ class Program:
             policy, obs_stats, bc_metrics = bc.behaviour_cloning(self, k_bc, policy, hp)
         opt_state = self.algorithm.init_opt_state(policy, value, hp)
         env_state = jax.vmap(self.env.reset)(jax.random.split(k_env, c.num_envs))
+        if c.stagger_episodes:
+            env_state = self._staggered(env_state, jax.random.fold_in(k_env, 1))
         nan = jnp.full((), jnp.nan)
         state = TrainState(policy, value, opt_state, obs_stats, reward_stats, jnp.zeros(c.num_envs),
                            env_state, key, jnp.zeros((), jnp.int32),
                            {"return": nan, "length": nan, "distance": nan})
         return state, bc_metrics
+
+    def _staggered(self, env_state, key):
+        """The envs' episode step counters set uniformly in ``[0, limit)``, so each env's first
+        episode is truncated at a different step (legged_gym's ``init_at_random_ep_len``): at a
+        large batch the envs would otherwise reach the time limit together, and the episode
+        metrics of the first ``limit / rollout_length`` iterations would hold only the episodes
+        that ended early. The states themselves are the usual fresh resets."""
+        offsets = jax.random.randint(key, (self.config.num_envs,), 0, self.episode_limit)
+        return env_state.replace(info=dict(env_state.info, steps=offsets.astype(jnp.int32)))
 
     @staticmethod
     def params(ts: TrainState) -> dict:
