@@ -75,6 +75,7 @@ def test_defaults_validate():
     (dict(freeze_obs_stats=True, bc_init=True, normalize_obs=False), "freeze_obs_stats", "True",
      "normalize_obs=True"),
     (dict(freeze_obs_stats=True), "freeze_obs_stats", "True", "bc_init=True or init_from"),
+    (dict(stagger_episodes=True), "stagger_episodes", "True", "'clock', 'expert'"),
 ])
 def test_invalid_values_name_field_value_and_allowed(changes, field, value_text, allowed):
     cfg = TrainConfig(**changes)
@@ -266,7 +267,7 @@ def test_static_key_ignores_seed_numeric_and_output_fields():
     dict(env="go1"), dict(env_overrides={"ctrl_hz": 200}), dict(episode_seconds=1.0),
     dict(bc_init=True), dict(segments=5), dict(normalize_reward=True),
     dict(clip_schedule="linear"), dict(init_from="runs/a"),
-    dict(bc_init=True, freeze_obs_stats=True), dict(stagger_episodes=True),
+    dict(bc_init=True, freeze_obs_stats=True), dict(stagger_episodes="clock"),
 ])
 def test_static_key_differs_for_static_changes(changes):
     base = TrainConfig(env_overrides={"ctrl_hz": 100})

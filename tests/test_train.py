@@ -664,19 +664,28 @@ def test_rollout_samples_with_the_policys_std_times_std_scale():
                                    rtol=1e-5, atol=1e-5)
 
 
-def test_stagger_episodes_ends_each_envs_first_episode_at_its_own_random_step(monkeypatch):
-    """``stagger_episodes``: init sets each env's step counter uniformly in [0, limit), so under
-    the expert (which does not fall in 1 s) env i's first episode is truncated after exactly
-    limit - offset_i control steps and nowhere else; without it every counter starts at 0."""
+@pytest.mark.parametrize("mode", ["clock", "expert"])
+def test_stagger_episodes_ends_each_envs_first_episode_at_its_own_random_step(mode, monkeypatch):
+    """``stagger_episodes``: each env starts at its own step o of the limit, uniform in
+    [0, limit), so under the expert (which does not fall in 1 s) env i's first episode is
+    truncated after exactly limit - o_i control steps and nowhere else. ``"clock"`` only sets the
+    counters (every env at the reset pose); ``"expert"`` has walked each env o_i steps under the
+    expert, so the walker is the further down the ramp the larger o_i. ``"off"``: all at 0."""
     from walkerjax.envs.wrappers import step_batch
     hp = BASE.hparams()
     plain = Program(BASE.replace(num_envs=64))
-    state, _ = jax.jit(plain.init)(jax.random.PRNGKey(0), hp)
-    assert not np.asarray(state.env_state.info["steps"]).any()
-    program = Program(BASE.replace(num_envs=64, stagger_episodes=True))
+    fresh, _ = jax.jit(plain.init)(jax.random.PRNGKey(0), hp)
+    assert not np.asarray(fresh.env_state.info["steps"]).any()
+    program = Program(BASE.replace(num_envs=64, stagger_episodes=mode))
     state, _ = jax.jit(program.init)(jax.random.PRNGKey(0), hp)
     offsets = np.asarray(state.env_state.info["steps"])
     assert offsets.min() >= 0 and offsets.max() < EPISODE_STEPS and len(set(offsets)) >= 20
+    x, x0 = (np.asarray(s.env_state.pipeline_state.qpos[:, 0]) for s in (state, fresh))
+    if mode == "clock":
+        np.testing.assert_array_equal(x, x0)
+    else:
+        assert np.corrcoef(offsets, x - x0)[0, 1] > 0.9
+        assert (x - x0)[offsets >= 10].min() > 0.01
     env = program.env
     step = jax.jit(lambda s: step_batch(env, s, jax.vmap(env.unwrapped.expert_action)(s)))
     s, truncated_at = state.env_state, np.full(64, -1)
@@ -688,8 +697,8 @@ def test_stagger_episodes_ends_each_envs_first_episode_at_its_own_random_step(mo
         assert not np.asarray(s.done)[~trunc & (truncated_at < 0)].any(), f"a fall at step {n}"
     np.testing.assert_array_equal(truncated_at, EPISODE_STEPS - offsets)
     monkeypatch.setattr("walkerjax.evaluation.episode_length", lambda env: None)
-    with pytest.raises(ValueError, match="stagger_episodes=True needs an env with an episode"):
-        Program(BASE.replace(stagger_episodes=True))
+    with pytest.raises(ValueError, match=f"stagger_episodes='{mode}' needs an env with an episode"):
+        Program(BASE.replace(stagger_episodes=mode))
 
 
 def test_value_warmup_trains_the_value_net_alone_until_its_fraction_of_training():

@@ -94,6 +94,7 @@ def _rule(kind: str, ok: Callable[[Any], bool], allowed: str) -> Rule:
 
 
 _POSITIVE_INT = _rule("int", lambda v: _is_int(v) and v >= 1, "must be a positive integer")
+STAGGER = ("off", "clock", "expert")
 _BOOL = _rule("bool", lambda v: isinstance(v, bool), "must be a boolean: true or false")
 _SCHEDULE = _choice(SCHEDULES)
 _WIDTHS = _rule("widths", lambda v: v is None or (isinstance(v, (tuple, list)) and bool(v) and all(
@@ -156,7 +157,7 @@ class TrainConfig:
     total_steps: int = static(1_000_000, _POSITIVE_INT)   # env (control) steps over all envs
     num_envs: int = static(256, _POSITIVE_INT)
     rollout_length: int = static(32, _POSITIVE_INT)       # control steps per env per iteration
-    stagger_episodes: bool = static(False, _BOOL)         # each env's first episode ends at a random step of its limit
+    stagger_episodes: str = static("off", _choice(STAGGER))   # "clock"/"expert": first episodes at random steps (Program.init)
     epochs: int = static(4, _POSITIVE_INT)                # PPO epochs (TRPO: value-function epochs)
     minibatches: int = static(8, _POSITIVE_INT)
     segments: int = static(10, _POSITIVE_INT)             # compiled calls the run is split into (progress/checkpoints)

@@ -31,6 +31,7 @@ from walkerjax.algos.gae import gae
 from walkerjax.algos.ppo import PPOBatch
 from walkerjax.config import HParams, TrainConfig
 from walkerjax.envs import make_env, resolve_backend
+from walkerjax.envs.wrappers import step_batch
 from walkerjax.networks import GaussianPolicy, ValueNet
 
 
@@ -80,10 +81,13 @@ class Program:
         _, self._policy_static = eqx.partition(policy, eqx.is_array)
         _, self._value_static = eqx.partition(value, eqx.is_array)
         self.episode_limit = evaluation.episode_length(self.env)
-        if c.stagger_episodes and self.episode_limit is None:
-            raise ValueError(f"TrainConfig.stagger_episodes=True needs an env with an episode time "
-                             f"limit; {c.env!r} has none: set episode_seconds, or leave "
-                             "stagger_episodes off")
+        if c.stagger_episodes != "off" and self.episode_limit is None:
+            raise ValueError(f"TrainConfig.stagger_episodes={c.stagger_episodes!r} needs an env "
+                             f"with an episode time limit; {c.env!r} has none: set "
+                             "episode_seconds, or stagger_episodes='off'")
+        if c.stagger_episodes == "expert" and not self.has_expert:
+            raise ValueError(f"TrainConfig.stagger_episodes='expert' needs an env with an expert; "
+                             f"{c.env!r} has none: use stagger_episodes='clock'")
         self.algorithm = ALGORITHMS[c.algo]
         self.iterations_per_segment = c.iterations_per_segment
         self.total_iterations = c.iterations
@@ -131,7 +135,7 @@ class Program:
             policy, obs_stats, bc_metrics = bc.behaviour_cloning(self, k_bc, policy, hp)
         opt_state = self.algorithm.init_opt_state(policy, value, hp)
         env_state = jax.vmap(self.env.reset)(jax.random.split(k_env, c.num_envs))
-        if c.stagger_episodes:
+        if c.stagger_episodes != "off":
             env_state = self._staggered(env_state, jax.random.fold_in(k_env, 1))
         nan = jnp.full((), jnp.nan)
         state = TrainState(policy, value, opt_state, obs_stats, reward_stats, jnp.zeros(c.num_envs),
@@ -140,13 +144,29 @@ class Program:
         return state, bc_metrics
 
     def _staggered(self, env_state, key):
-        """The envs' episode step counters set uniformly in ``[0, limit)``, so each env's first
-        episode is truncated at a different step (legged_gym's ``init_at_random_ep_len``): at a
-        large batch the envs would otherwise reach the time limit together, and the episode
-        metrics of the first ``limit / rollout_length`` iterations would hold only the episodes
-        that ended early. The states themselves are the usual fresh resets."""
-        offsets = jax.random.randint(key, (self.config.num_envs,), 0, self.episode_limit)
-        return env_state.replace(info=dict(env_state.info, steps=offsets.astype(jnp.int32)))
+        """Each env's first episode starts at its own step ``o`` of the time limit, uniform in
+        ``[0, limit)``: at a large batch the envs would otherwise run in step, so the first
+        ``limit / rollout_length`` iterations would see only the first moments of an episode
+        (and their episode metrics only the episodes that ended early), and the envs would reach
+        the limit together and start in step again. ``"clock"`` sets the envs' step counters to
+        ``o`` (legged_gym's ``init_at_random_ep_len``: the first episode is truncated ``o`` steps
+        early, from the usual reset state). ``"expert"`` runs each env ``o`` control steps under
+        the env's expert (reference state initialisation, as in DeepMimic), so the first rollout
+        already holds every phase of the gait; it costs ``limit x num_envs`` env steps, once."""
+        c = self.config
+        offsets = jax.random.randint(key, (c.num_envs,), 0, self.episode_limit).astype(jnp.int32)
+        if c.stagger_episodes == "clock":
+            return env_state.replace(info=dict(env_state.info, steps=offsets))
+        expert = jax.vmap(self.env.unwrapped.expert_action)
+
+        def advance(state, t):
+            moved = step_batch(self.env, state, expert(state))
+            on = t < offsets
+            return jax.tree.map(lambda new, old: jnp.where(
+                on.reshape(on.shape + (1,) * (new.ndim - 1)), new, old), moved, state), None
+
+        env_state, _ = jax.lax.scan(advance, env_state, jnp.arange(self.episode_limit - 1))
+        return env_state
 
     @staticmethod
     def params(ts: TrainState) -> dict:
