@@ -36,6 +36,7 @@ SCHEDULES = ("constant", "linear", "cosine")     # learning rate, entropy coeffi
 BETA_SCHEDULES = ("linear", "exponential")
 BACKENDS = ("jax", "warp", "mujoco", "auto")   # walkerjax.envs.base.BACKENDS, and "auto"
 LOGGERS = ("none", "csv", "tensorboard", "wandb")   # experiment tracking: walkerjax.loggers
+STAGGER = ("off", "clock", "expert")   # first episodes: in step, random step counters, walked by the expert
 
 
 def _is_int(v) -> bool:
@@ -94,7 +95,6 @@ def _rule(kind: str, ok: Callable[[Any], bool], allowed: str) -> Rule:
 
 
 _POSITIVE_INT = _rule("int", lambda v: _is_int(v) and v >= 1, "must be a positive integer")
-STAGGER = ("off", "clock", "expert")
 _BOOL = _rule("bool", lambda v: isinstance(v, bool), "must be a boolean: true or false")
 _SCHEDULE = _choice(SCHEDULES)
 _WIDTHS = _rule("widths", lambda v: v is None or (isinstance(v, (tuple, list)) and bool(v) and all(
