@@ -42,6 +42,7 @@ from walkerjax.algos import base, ppo
 from walkerjax.algos.ppo import PPOBatch
 from walkerjax.config import ConfigError, TrainConfig
 from walkerjax.config_io import from_dict
+from walkerjax.envs.wrappers import step_batch
 from walkerjax.sweep import sweep
 from walkerjax.train import WarmStartError, load_run, load_warm_start, train
 from walkerjax.training import PARAM_KEYS, Program, TrainState
@@ -671,7 +672,6 @@ def test_stagger_episodes_ends_each_envs_first_episode_at_its_own_random_step(mo
     truncated after exactly limit - o_i control steps and nowhere else. ``"clock"`` only sets the
     counters (every env at the reset pose); ``"expert"`` has walked each env o_i steps under the
     expert, so the walker is the further down the ramp the larger o_i. ``"off"``: all at 0."""
-    from walkerjax.envs.wrappers import step_batch
     hp = BASE.hparams()
     plain = Program(BASE.replace(num_envs=64))
     fresh, _ = jax.jit(plain.init)(jax.random.PRNGKey(0), hp)

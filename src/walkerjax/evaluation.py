@@ -118,8 +118,9 @@ def _hashable(obj) -> Any:
         return ("id", id(obj))
 
 
-def _freeze(new: State, old: State, keep: jax.Array) -> State:
-    """``new`` where ``keep`` (a scalar: inside vmap), else ``old``."""
+def where_state(keep: jax.Array, new: State, old: State) -> State:
+    """``new`` where ``keep`` (a scalar: inside vmap), else ``old``; the Warp backend's
+    unbatched buffers through ``mjx.Data.where``."""
     pick = lambda a, b: jnp.where(keep, a, b)  # noqa: E731
     data = new.pipeline_state
     if hasattr(data, "where"):   # mjx.Data: handles the Warp backend's unbatched buffers
@@ -144,7 +145,7 @@ def _build_program(env: Env, policy_static, num_envs: int, num_steps: int, recor
         # (its state stays finite), the step earns nothing and counts as a fall.
         bad = jnp.logical_not(jnp.all(jnp.isfinite(action))).astype(alive.dtype)
         new = env.step(state, jnp.where(bad > 0, jnp.zeros_like(action), action))
-        new = _freeze(new, state, (alive > 0) & (bad == 0))
+        new = where_state((alive > 0) & (bad == 0), new, state)
         new = new.replace(done=jnp.maximum(new.done, bad).astype(new.done.dtype))
         data = new.pipeline_state
         trunc = new.info.get("truncation", jnp.zeros(()))

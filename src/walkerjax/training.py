@@ -161,9 +161,7 @@ class Program:
 
         def advance(state, t):
             moved = step_batch(self.env, state, expert(state))
-            on = t < offsets
-            return jax.tree.map(lambda new, old: jnp.where(
-                on.reshape(on.shape + (1,) * (new.ndim - 1)), new, old), moved, state), None
+            return jax.vmap(evaluation.where_state)(t < offsets, moved, state), None
 
         env_state, _ = jax.lax.scan(advance, env_state, jnp.arange(self.episode_limit - 1))
         return env_state
