@@ -14,7 +14,16 @@ finish. Writes ``transfer_<phases>.json`` (every job's evaluation), ``curves_<ph
 ``--phases`` runs a subset (``transfer`` reads the ``normal_seed<S>/`` an earlier call wrote);
 ``--set key=value`` changes a field in every phase's recipe, ``--normal-grid key=v1,v2`` adds
 axes to the normal phase, ``--transfer-from`` names the normal runs to warm-start from (each
-with every ``--seeds``).
+with every ``--seeds``). All transfer jobs (sources x seeds x learning rates x clips) are one
+sweep, one compiled program.
+
+``--curriculum 0.1:2000000 ...`` puts stages of easier hardcore courses before the full one: the
+env option ``obstacle_prob`` (the chance that a grass stretch ends in an obstacle) at each
+stage's value for its steps, every job warm-started from its own job of the stage before (a
+zipped ``(init_from, seed, learning_rate, clip_eps)`` grid axis), then ``--hardcore-steps`` on
+Gymnasium's hardcore. Each stage's jobs are saved as run directories
+(``curriculum<k>_p<P>/job<j>/``) and evaluated on that stage's courses
+(``--stage-eval-episodes``).
 """
 
 from __future__ import annotations
@@ -28,6 +37,7 @@ import numpy as np
 
 import walkerjax as wj
 from walkerjax.config_io import apply_overrides, load_config, parse_axis
+from walkerjax.sweep import grid_axes
 from walkerjax.train import save_run
 
 EXAMPLES = Path(__file__).resolve().parent
@@ -36,6 +46,7 @@ EXAMPLES = Path(__file__).resolve().parent
 def phase(name: str, config, grid: dict, eval_episodes: int, log,
           time_limit_s: float | None = None) -> list[dict]:
     """One sweep; returns a row per job with its grid values, evaluation and curve."""
+    axes = list(grid_axes(grid))
     log(f"--- {name}: {config.env}, grid {grid}, {config.total_steps:,} steps per job")
     t = time.perf_counter()
     result = wj.sweep(config, grid, keep_params=True, progress=True, time_limit_s=time_limit_s)
@@ -50,11 +61,11 @@ def phase(name: str, config, grid: dict, eval_episodes: int, log,
     rows = []
     for j, (row, cfg, metrics, summary) in enumerate(zip(result.rows, result.configs,
                                                          result.metrics, summaries)):
-        rows.append({"phase": name, **{k: row[k] for k in grid}, "eval": summary,
+        rows.append({"phase": name, **{k: row[k] for k in axes}, "eval": summary,
                      "env_steps": np.asarray(metrics["env_steps"]).tolist(),
                      "episode_return": np.asarray(metrics["episode_return"]).tolist(),
                      "config": cfg, "params": result.params[j]})
-        log(f"{name} {dict((k, row[k]) for k in grid)} after {row['env_steps']:,} steps: "
+        log(f"{name} {dict((k, row[k]) for k in axes)} after {row['env_steps']:,} steps: "
             + _scores(summary))
         if best[j] is not None:
             rows[-1].update(best_eval=best[j], evals=result.evals[j],
@@ -99,8 +110,9 @@ def run(args, log=print) -> dict:
     rows = []
     sources = [Path(p) for p in args.transfer_from] or [out / f"normal_seed{s}" for s in args.seeds]
     deadline = None if args.time_limit is None else time.perf_counter() + args.time_limit
+    stages = [*args.curriculum, (1.0, transfer.total_steps)]     # (obstacle_prob, steps)
     left = (("normal" in args.phases) + ("scratch" in args.phases)
-            + ("transfer" in args.phases) * len(sources))   # sweeps still to run
+            + ("transfer" in args.phases) * len(stages))   # sweeps still to run
 
     def budget():   # a sweep's training time: an equal share of what is left, less its evaluation
         nonlocal left
@@ -123,14 +135,31 @@ def run(args, log=print) -> dict:
         if missing:
             raise SystemExit(f"the transfer phase needs the normal runs {', '.join(missing)}: "
                              "run --phases normal with the same --out first, or pass --transfer-from")
-        for src in sources:
-            seed = json.loads((src / "config.json").read_text())["seed"]
-            warm = transfer.replace(init_from=str(src), seed=seed)
-            grid = {"learning_rate": args.transfer_lrs, "clip_eps": args.transfer_clips}
-            if args.transfer_from:        # named sources: each is warm-started with every seed
-                grid["seed"] = args.seeds
-            rows += phase(f"hardcore_transfer_from_{src.name}", warm, grid, args.eval_episodes,
+        # named sources: each is warm-started with every seed; else each with its own seed
+        starts = [(str(src), seed) for src in sources
+                  for seed in (args.seeds if args.transfer_from else
+                               [json.loads((src / "config.json").read_text())["seed"]])]
+        grid = {("init_from", "seed"): starts, "learning_rate": args.transfer_lrs,
+                "clip_eps": args.transfer_clips}
+        steps_before = 0
+        for k, (prob, steps) in enumerate(stages):
+            final = k == len(stages) - 1
+            options = dict(transfer.env_overrides)
+            if not final:
+                options["obstacle_prob"] = prob
+            cfg = transfer.replace(total_steps=steps, env_overrides=options)
+            name = "hardcore_transfer" if final else f"curriculum{k}_p{prob:g}"
+            stage = phase(name, cfg, grid, args.eval_episodes if final else args.stage_eval_episodes,
                           log, budget())
+            for r in stage:
+                r["steps_before"] = steps_before
+            steps_before += max(r["env_steps"][-1] for r in stage)   # a time limit may cut it
+            rows += stage
+            if not final:      # the next stage continues every job from where this one ended
+                keys = ("init_from", "seed", "learning_rate", "clip_eps")
+                grid = {keys: [(str(save_run(r["config"], r["params"], out / name / f"job{j}")),
+                                r["seed"], r["learning_rate"], r["clip_eps"])
+                               for j, r in enumerate(stage)]}
     tag = "_".join(p for p in PHASES if p in args.phases)
     report = [{k: v for k, v in r.items() if k not in ("config", "params", "best", "env_steps",
                                                         "episode_return")} for r in rows]
@@ -153,8 +182,10 @@ def _plot(rows: list[dict], path: Path) -> None:
               "hardcore_scratch": ("tab:red", "hardcore from scratch")}
     for r in rows:
         c, label = styles.get(r["phase"], ("tab:green", "hardcore by transfer"))
-        ax.plot(np.asarray(r["env_steps"]) / 1e6, r["episode_return"], color=c, alpha=0.7,
-                label=label)
+        if r["phase"].startswith("curriculum"):   # its stages one after another on the step axis
+            c, label = "tab:olive", "transfer curriculum (obstacle_prob < 1)"
+        steps = np.asarray(r["env_steps"]) + r.get("steps_before", 0)
+        ax.plot(steps / 1e6, r["episode_return"], color=c, alpha=0.7, label=label)
     handles, labels = ax.get_legend_handles_labels()
     unique = dict(zip(labels, handles))
     ax.legend(unique.values(), unique.keys())
@@ -171,6 +202,19 @@ def _axis(text: str) -> tuple[str, list]:
         raise argparse.ArgumentTypeError(str(e)) from None
 
 
+def _stage(text: str) -> tuple[float, int]:
+    try:
+        prob, steps = text.split(":")
+        stage = float(prob), int(float(steps))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a curriculum stage is P:STEPS, e.g. 0.1:2000000, got "
+                                         f"{text!r}") from None
+    if not (0.0 <= stage[0] < 1.0 and stage[1] > 0):
+        raise argparse.ArgumentTypeError(f"stage {text!r}: P must be in [0, 1) and STEPS > 0 "
+                                         "(the full hardcore stage is --hardcore-steps)")
+    return stage
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default="runs/bipedal_transfer")
@@ -185,6 +229,12 @@ def main():
     p.add_argument("--transfer-lrs", type=float, nargs="+", default=[1e-4, 3e-5])
     p.add_argument("--transfer-clips", type=float, nargs="+", default=[0.3, 0.4])
     p.add_argument("--eval-episodes", type=int, default=100)
+    p.add_argument("--curriculum", nargs="+", default=[], metavar="P:STEPS", type=_stage,
+                   help="transfer stages before the full hardcore: obstacle_prob P (in [0, 1)) "
+                        "for STEPS env steps each, every job continuing its own job of the "
+                        "stage before")
+    p.add_argument("--stage-eval-episodes", type=int, default=20,
+                   help="episodes evaluating each curriculum stage's jobs on its own courses")
     p.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
                    help="wall-clock budget for all phases: each sweep gets an equal share of "
                         "what is left, less --eval-reserve, stops before a segment that would "

@@ -295,6 +295,36 @@ def test_hardcore_statistics(gym_hard, jax_hard):
         assert z_means(f(jax_hard.y, axis=1), [f(c[1]) for c in gym_hard]) <= Z, f.__name__
 
 
+def test_obstacle_prob_thins_obstacles_as_a_geometric_series(gym_hard, jax_hard, jax_normal):
+    """obstacle_prob p: 1 keeps every hardcore course of a key, 0 gives that key's normal course;
+    in between a grass stretch ends in an obstacle with chance p, so the first obstacle starts
+    at step 20 with chance p and, one 5-9-step grass stretch later, at step 25-29 with chance
+    p (1 - p) (closed form), and the obstacles themselves stay Gymnasium's."""
+    gen = functools.partial(bt.generate, hardcore=True)
+
+    def courses(p, seed):
+        keys = jax.random.split(jax.random.PRNGKey(seed), N_JAX)
+        return jax.tree.map(np.asarray, jax.jit(jax.vmap(lambda k: gen(k, obstacle_prob=p)))(keys))
+
+    for a, b in zip(courses(1.0, 0), jax_hard):
+        np.testing.assert_array_equal(a, b)
+    none = courses(0.0, 1)
+    assert np.all(none.box_count == 0)
+    np.testing.assert_array_equal(none.y, jax_normal.y)
+
+    p = 0.5
+    half = courses(p, 2)
+    obstacles = [check_structure(*c) for c in jax_courses(half)]
+    first = np.array([o[0][1] if o else -1 for o in obstacles])
+    n = len(first)
+    for frac, expected in ((np.mean(first == 20), p), (np.mean((first >= 25) & (first <= 29)), p * (1 - p))):
+        assert abs(frac - expected) <= Z * np.sqrt(expected * (1 - expected) / n), (frac, expected)
+    assert set(first[first > 20]) <= set(range(25, 200))
+    g_kinds = [o[0] for c in gym_hard for o in classify(c[2], c[3])]
+    assert_same_distribution([o[0] for c in obstacles for o in c], g_kinds, "kind")
+    assert 0.3 < half.box_count.mean() / jax_hard.box_count.mean() < 0.7
+
+
 def test_normal_statistics(gym_normal, jax_normal):
     # per-episode statistics (episodes are independent, so their standard errors are honest)
     y_g, y_j = gym_normal, jax_normal.y

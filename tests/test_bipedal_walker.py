@@ -289,6 +289,10 @@ def test_episode_limits_are_gymnasiums():
     assert episode_length(wj.make_env("bipedal_walker", auto_reset=False)) == 1600
     assert episode_length(wj.make_env("bipedal_walker_hardcore", auto_reset=False)) == 2000
     assert wj.make_env("bipedal_walker_hardcore").unwrapped.hardcore
+    key = jax.random.PRNGKey(3)   # obstacle_prob reaches the env's courses
+    counts = [int(wj.make_env("bipedal_walker_hardcore", auto_reset=False, obstacle_prob=p)
+                  .reset(key).info["terrain"].box_count) for p in (0.0, 1.0)]
+    assert counts[0] == 0 < counts[1]
 
 
 def test_bad_input_is_refused_clearly(env):
@@ -306,3 +310,7 @@ def test_bad_input_is_refused_clearly(env):
         wj.make_env("bipedal_walker", hardcor=True)
     with pytest.raises(ValueError, match="substeps"):
         wj.make_env("bipedal_walker", substeps=0)
+    with pytest.raises(ValueError, match="normal courses have none"):
+        wj.make_env("bipedal_walker", obstacle_prob=0.5)
+    with pytest.raises(ValueError, match=r"must be in \[0, 1\]"):
+        wj.make_env("bipedal_walker_hardcore", obstacle_prob=1.5)

@@ -131,6 +131,24 @@ def test_yaml_with_env_options_and_grid(tmp_path):
         load_config(path)
 
 
+def test_a_zipped_grid_axis_pairs_its_fields_instead_of_crossing_them(tmp_path):
+    from walkerjax.sweep import grid_axes, plot
+    grid = {("init_from", "seed"): [("runs/a", 0), ("runs/b", 1), ("runs/c", 2)],
+            "learning_rate": [1e-3, 1e-4]}
+    jobs = expand_grid(TrainConfig(num_envs=16), grid)
+    assert [(p["init_from"], p["seed"], p["learning_rate"]) for p, _ in jobs] == [
+        ("runs/a", 0, 1e-3), ("runs/a", 0, 1e-4), ("runs/b", 1, 1e-3), ("runs/b", 1, 1e-4),
+        ("runs/c", 2, 1e-3), ("runs/c", 2, 1e-4)]
+    assert [(c.init_from, c.seed) for _, c in jobs[::2]] == [("runs/a", 0), ("runs/b", 1), ("runs/c", 2)]
+    assert grid_axes(grid) == {"init_from": ["runs/a", "runs/b", "runs/c"], "seed": [0, 1, 2],
+                               "learning_rate": [1e-3, 1e-4]}
+    rows = [{**p, "final_return": float(i)} for i, (p, _) in enumerate(jobs)]
+    plot(rows, grid, tmp_path / "sweep.png")       # one panel per field with several values
+    assert (tmp_path / "sweep.png").stat().st_size > 0
+    with pytest.raises(ValueError, match=r"zips 2 fields: each value must be a tuple of 2"):
+        expand_grid(TrainConfig(), {("init_from", "seed"): [("runs/a", 0), ("runs/b",)]})
+
+
 def test_yaml_without_grid_and_base(tmp_path):
     path = tmp_path / "cfg.yml"
     path.write_text("total_steps: 4096\n")

@@ -93,17 +93,37 @@ class SweepResult:
         return summaries
 
 
-def expand_grid(config: TrainConfig, grid: Mapping[str, Sequence[Any]]) -> list[tuple[dict, TrainConfig]]:
-    """All grid points (in grid order) with their configs; raises on unknown fields or empty axes."""
+def expand_grid(config: TrainConfig, grid: Mapping[Any, Sequence[Any]]) -> list[tuple[dict, TrainConfig]]:
+    """All grid points (in grid order) with their configs; raises on unknown fields or empty axes.
+
+    A key that is a tuple of field names is one zipped axis: its values are tuples, one value
+    per field, e.g. ``{("init_from", "seed"): [("runs/a", 0), ("runs/b", 1)]}`` gives two jobs,
+    not four (each warm start with its own seed)."""
     for k, v in grid.items():
         if isinstance(v, (str, bytes)) or not isinstance(v, Sequence) or len(v) == 0:
             raise ValueError(f"grid[{k!r}] must be a non-empty list of values, got {v!r}")
+        if isinstance(k, tuple) and any(isinstance(p, (str, bytes)) or not isinstance(p, Sequence)
+                                        or len(p) != len(k) for p in v):
+            raise ValueError(f"grid[{k!r}] zips {len(k)} fields: each value must be a tuple of "
+                             f"{len(k)}, got {v!r}")
     keys = list(grid)
     jobs = []
     for values in itertools.product(*(grid[k] for k in keys)):
-        point = dict(zip(keys, values))
+        point = {}
+        for k, v in zip(keys, values):
+            point.update(zip(k, v) if isinstance(k, tuple) else [(k, v)])
         jobs.append((point, from_dict(point, config).validate()))
     return jobs
+
+
+def grid_axes(grid: Mapping[Any, Sequence[Any]]) -> dict[str, list]:
+    """The grid's values field by field (a zipped axis gives each of its fields the list of its
+    own values, in order, repeats kept)."""
+    out = {}
+    for k, v in grid.items():
+        for i, name in enumerate(k if isinstance(k, tuple) else (k,)):
+            out[name] = [p[i] for p in v] if isinstance(k, tuple) else list(v)
+    return out
 
 
 def slice_jobs(n_jobs: int, job_slice: tuple[int, int] | None) -> range:
@@ -241,7 +261,7 @@ def _segment_program(program: Program, mesh: Mesh, treedef, shared: list[bool]):
     return jax.jit(seg)
 
 
-def sweep(config: TrainConfig, grid: Mapping[str, Sequence[Any]], *, devices=None,
+def sweep(config: TrainConfig, grid: Mapping[Any, Sequence[Any]], *, devices=None,
           chunk_size: int | None = None, progress: bool = True, out_dir: str | None = None,
           job_slice: tuple[int, int] | None = None, keep_params: bool = False,
           time_limit_s: float | None = None) -> SweepResult:
@@ -494,7 +514,7 @@ def _progress(m: dict, max_jobs: int = 16) -> dict:
     return info
 
 
-def save(result: SweepResult, out: Path, grid: Mapping[str, Sequence[Any]]) -> None:
+def save(result: SweepResult, out: Path, grid: Mapping[Any, Sequence[Any]]) -> None:
     """Writes ``sweep.csv``, ``sweep.json`` (rows, timing, versions) and ``sweep.png``."""
     out.mkdir(parents=True, exist_ok=True)
     keys = list(result.rows[0])
@@ -504,7 +524,10 @@ def save(result: SweepResult, out: Path, grid: Mapping[str, Sequence[Any]]) -> N
         w.writerows(result.rows)
     meta = {"rows": result.rows, "compile_seconds": result.compile_seconds,
             "wall_seconds": result.wall_seconds, "steps_per_second": result.steps_per_second,
-            "programs": result.programs, "grid": {k: list(v) for k, v in grid.items()},
+            "programs": result.programs,
+            "grid": {"+".join(k) if isinstance(k, tuple) else k: [list(p) if isinstance(k, tuple)
+                                                                  else p for p in v]
+                     for k, v in grid.items()},
             **({"evals": result.evals} if result.evals is not None else {}),
             "base_config": result.configs[0].to_dict(),
             "run_info": dict(run_info(), physics_backend=", ".join(result.physics_backends))}
@@ -513,15 +536,16 @@ def save(result: SweepResult, out: Path, grid: Mapping[str, Sequence[Any]]) -> N
          metric="final_return" if "final_return" in keys else "bc_test_r2")
 
 
-def plot(rows: list[dict], grid: Mapping[str, Sequence[Any]], path: Path, metric: str = "final_return"):
+def plot(rows: list[dict], grid: Mapping[Any, Sequence[Any]], path: Path, metric: str = "final_return"):
     """Mean +- std of ``metric`` over the other axes (seeds included) against each grid axis."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    axes = [k for k in grid if k != "seed" and len(grid[k]) > 1] or list(grid)
+    fields = {k: list(dict.fromkeys(v)) for k, v in grid_axes(grid).items()}
+    axes = [k for k in fields if k != "seed" and len(fields[k]) > 1] or list(fields)
     fig, ax = plt.subplots(1, len(axes), figsize=(4.2 * len(axes), 3.4), squeeze=False)
     for a, name in zip(ax[0], axes):
-        values = list(grid[name])
+        values = fields[name]
         stats = [np.array([r[metric] for r in rows if r[name] == v], float) for v in values]
         with warnings.catch_warnings():          # a value whose jobs all have NaN: no point
             warnings.simplefilter("ignore", RuntimeWarning)

@@ -87,7 +87,7 @@ class Terrain(NamedTuple):
 
 # ----------------------------------------------------------------------------------------- generate
 
-def generate(key: jax.Array, hardcore: bool) -> Terrain:
+def generate(key: jax.Array, hardcore: bool, obstacle_prob: float = 1.0) -> Terrain:
     """A random course with the distribution of Gymnasium's ``_generate_terrain(hardcore)``.
 
     The same state machine (GRASS / STUMP / STAIRS / PIT, ``oneshot`` first steps, counters) and
@@ -95,12 +95,18 @@ def generate(key: jax.Array, hardcore: bool) -> Terrain:
     bool (bind it with ``functools.partial`` before ``jit``/``vmap``). The random stream is JAX's,
     so a seed gives a different course than numpy's; the distribution is the same.
 
+    ``obstacle_prob`` (hardcore only, static) thins the obstacles for a curriculum: where
+    Gymnasium always follows a grass stretch by an obstacle, here it does so with this
+    probability and otherwise by more grass, as on a normal course. 1.0 is Gymnasium's hardcore
+    (the same course for a key as without the option), 0.0 the normal course of that key.
+
     The edge polyline keeps Gymnasium's quirks: in a pit it runs from the rim to the floor inside
     the wall boxes; over up-stairs it is a ramp lagging the slabs that rises up to 0.75*S above a
     tread before the next riser and leaves the grass 0.5*S above the top tread; over down-stairs
     it stays below the treads. Boxes of an obstacle starting near the end may reach past x[-1].
     """
     hardcore = bool(hardcore)
+    obstacle_prob = float(obstacle_prob)
     idx = jnp.arange(TERRAIN_LENGTH, dtype=jnp.int32)
 
     # Every draw any branch could make at each grid step, made up front (scanned over); a branch
@@ -117,6 +123,8 @@ def generate(key: jax.Array, hardcore: bool) -> Terrain:
         state=jax.random.randint(k[6], (n,), 1, 4),                       # integers(1, _STATES_)
     )
     draws = {name: a.astype(jnp.int32) if name != "noise" else a for name, a in draws.items()}
+    # fold_in, not an 8th split: the seven draws above (and so every course) stay those of a key
+    draws["obstacle"] = jax.random.uniform(jax.random.fold_in(key, 7), (n,), _F32) < obstacle_prob
 
     def step(carry, xs):
         i, r = xs
@@ -173,7 +181,7 @@ def generate(key: jax.Array, hardcore: bool) -> Terrain:
         done = counter == 0
         counter = jnp.where(done, r["grass"], counter)
         if hardcore:
-            nxt = jnp.where(state == GRASS, r["state"], GRASS)
+            nxt = jnp.where((state == GRASS) & r["obstacle"], r["state"], GRASS)
         else:
             nxt = jnp.int32(GRASS)
         state = jnp.where(done, nxt, state).astype(jnp.int32)
