@@ -17,13 +17,13 @@ axes to the normal phase, ``--transfer-from`` names the normal runs to warm-star
 with every ``--seeds``). All transfer jobs (sources x seeds x learning rates x clips) are one
 sweep, one compiled program.
 
-``--curriculum 0.1:2000000 ...`` puts stages of easier hardcore courses before the full one: the
-env option ``obstacle_prob`` (the chance that a grass stretch ends in an obstacle) at each
-stage's value for its steps, every job warm-started from its own job of the stage before (a
-zipped ``(init_from, seed, learning_rate, clip_eps)`` grid axis), then ``--hardcore-steps`` on
-Gymnasium's hardcore. Each stage's jobs are saved as run directories
-(``curriculum<k>_p<P>/job<j>/``) and evaluated on that stage's courses
-(``--stage-eval-episodes``).
+``--curriculum obstacle_scale=0.3:2000000 obstacle_prob=0.5:2000000 ...`` puts stages of easier
+hardcore courses before the full one: each stage sets env options (``obstacle_scale``, a factor
+on the obstacles' heights; ``obstacle_prob``, the chance that a grass stretch ends in an
+obstacle; several joined by commas) for its env steps, every job warm-started from its own job
+of the stage before (a zipped ``(init_from, seed, learning_rate, clip_eps)`` grid axis), then
+``--hardcore-steps`` on Gymnasium's hardcore. Each stage's jobs are saved as run directories
+(``curriculum<k>/job<j>/``) and evaluated on that stage's courses (``--stage-eval-episodes``).
 """
 
 from __future__ import annotations
@@ -110,7 +110,7 @@ def run(args, log=print) -> dict:
     rows = []
     sources = [Path(p) for p in args.transfer_from] or [out / f"normal_seed{s}" for s in args.seeds]
     deadline = None if args.time_limit is None else time.perf_counter() + args.time_limit
-    stages = [*args.curriculum, (1.0, transfer.total_steps)]     # (obstacle_prob, steps)
+    stages = [*args.curriculum, ({}, transfer.total_steps)]     # (env options, steps)
     left = (("normal" in args.phases) + ("scratch" in args.phases)
             + ("transfer" in args.phases) * len(stages))   # sweeps still to run
 
@@ -142,13 +142,13 @@ def run(args, log=print) -> dict:
         grid = {("init_from", "seed"): starts, "learning_rate": args.transfer_lrs,
                 "clip_eps": args.transfer_clips}
         steps_before = 0
-        for k, (prob, steps) in enumerate(stages):
+        for k, (options, steps) in enumerate(stages):
             final = k == len(stages) - 1
-            options = dict(transfer.env_overrides)
-            if not final:
-                options["obstacle_prob"] = prob
-            cfg = transfer.replace(total_steps=steps, env_overrides=options)
-            name = "hardcore_transfer" if final else f"curriculum{k}_p{prob:g}"
+            cfg = transfer.replace(total_steps=steps,
+                                   env_overrides={**transfer.env_overrides, **options})
+            name = "hardcore_transfer" if final else f"curriculum{k}"
+            if options:
+                log(f"curriculum stage {k}: {options}")
             stage = phase(name, cfg, grid, args.eval_episodes if final else args.stage_eval_episodes,
                           log, budget())
             for r in stage:
@@ -183,7 +183,7 @@ def _plot(rows: list[dict], path: Path) -> None:
     for r in rows:
         c, label = styles.get(r["phase"], ("tab:green", "hardcore by transfer"))
         if r["phase"].startswith("curriculum"):   # its stages one after another on the step axis
-            c, label = "tab:olive", "transfer curriculum (obstacle_prob < 1)"
+            c, label = "tab:olive", "transfer curriculum (easier courses)"
         steps = np.asarray(r["env_steps"]) + r.get("steps_before", 0)
         ax.plot(steps / 1e6, r["episode_return"], color=c, alpha=0.7, label=label)
     handles, labels = ax.get_legend_handles_labels()
@@ -202,16 +202,22 @@ def _axis(text: str) -> tuple[str, list]:
         raise argparse.ArgumentTypeError(str(e)) from None
 
 
-def _stage(text: str) -> tuple[float, int]:
+def _stage(text: str) -> tuple[dict, int]:
+    """``OPTION=V[,OPTION=V...]:STEPS`` -> ({option: value}, steps); ``P:STEPS`` is short for
+    ``obstacle_prob=P:STEPS``."""
     try:
-        prob, steps = text.split(":")
-        stage = float(prob), int(float(steps))
+        spec, steps = text.rsplit(":", 1)
+        options = {}
+        for item in spec.split(","):
+            name, value = item.split("=") if "=" in item else ("obstacle_prob", item)
+            options[name.strip()] = float(value)
+        stage = options, int(float(steps))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"a curriculum stage is P:STEPS, e.g. 0.1:2000000, got "
-                                         f"{text!r}") from None
-    if not (0.0 <= stage[0] < 1.0 and stage[1] > 0):
-        raise argparse.ArgumentTypeError(f"stage {text!r}: P must be in [0, 1) and STEPS > 0 "
-                                         "(the full hardcore stage is --hardcore-steps)")
+        raise argparse.ArgumentTypeError(
+            f"a curriculum stage is OPTION=V[,OPTION=V...]:STEPS, e.g. obstacle_scale=0.3:2000000, "
+            f"got {text!r}") from None
+    if stage[1] <= 0:
+        raise argparse.ArgumentTypeError(f"stage {text!r}: STEPS must be > 0")
     return stage
 
 
@@ -229,10 +235,10 @@ def main():
     p.add_argument("--transfer-lrs", type=float, nargs="+", default=[1e-4, 3e-5])
     p.add_argument("--transfer-clips", type=float, nargs="+", default=[0.3, 0.4])
     p.add_argument("--eval-episodes", type=int, default=100)
-    p.add_argument("--curriculum", nargs="+", default=[], metavar="P:STEPS", type=_stage,
-                   help="transfer stages before the full hardcore: obstacle_prob P (in [0, 1)) "
-                        "for STEPS env steps each, every job continuing its own job of the "
-                        "stage before")
+    p.add_argument("--curriculum", nargs="+", default=[], metavar="OPTION=V:STEPS", type=_stage,
+                   help="transfer stages before the full hardcore: env options (obstacle_scale, "
+                        "obstacle_prob; comma-joined) for STEPS env steps each, every job "
+                        "continuing its own job of the stage before")
     p.add_argument("--stage-eval-episodes", type=int, default=20,
                    help="episodes evaluating each curriculum stage's jobs on its own courses")
     p.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",

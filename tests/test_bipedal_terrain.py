@@ -325,6 +325,47 @@ def test_obstacle_prob_thins_obstacles_as_a_geometric_series(gym_hard, jax_hard,
     assert 0.3 < half.box_count.mean() / jax_hard.box_count.mean() < 0.7
 
 
+def test_obstacle_scale_scales_heights_and_keeps_everything_else(jax_hard):
+    """obstacle_scale k on the keys of jax_hard: the same boxes at the same x; stumps k times as
+    tall, pit walls k times as deep, slabs as thick but each k times the rise of the last; the
+    edge polyline's steps k times as high in pits and over stairs, and unchanged on grass."""
+    k = 0.3
+    keys = jax.random.split(jax.random.PRNGKey(0), N_JAX)   # jax_hard's
+    low = jax.tree.map(np.asarray, jax.jit(jax.vmap(
+        lambda key: bt.generate(key, True, obstacle_scale=k)))(keys))
+    np.testing.assert_array_equal(low.box_count, jax_hard.box_count)
+    np.testing.assert_array_equal(low.box_lo[..., 0], jax_hard.box_lo[..., 0])
+    np.testing.assert_array_equal(low.box_hi[..., 0], jax_hard.box_hi[..., 0])
+    tol = 1e-4
+    n_kinds = Counter()
+    for j in range(200):
+        n = jax_hard.box_count[j]
+        lo, hi, lo_k, hi_k = (a[j, :n] for a in (jax_hard.box_lo, jax_hard.box_hi, low.box_lo, low.box_hi))
+        h, h_k = hi[:, 1] - lo[:, 1], hi_k[:, 1] - lo_k[:, 1]
+        kinds = classify(lo, hi)
+        b = 0
+        for kind, *_ in kinds:
+            n_kinds[kind] += 1
+            nb = {"stump": 1, "pit": 2}.get(kind, abs(_[1]))
+            if kind == "stairs":
+                np.testing.assert_allclose(h_k[b:b + nb], S, atol=tol)         # slab thickness
+                np.testing.assert_allclose(np.diff(hi_k[b:b + nb, 1]), k * np.diff(hi[b:b + nb, 1]), atol=tol)
+            else:
+                np.testing.assert_allclose(h_k[b:b + nb], k * h[b:b + nb], atol=tol)
+            b += nb
+        d, d_k = np.diff(jax_hard.y[j]), np.diff(low.y[j])
+        same, scaled = np.isclose(d_k, d, atol=tol), np.isclose(d_k, k * d, atol=tol)
+        for kind, i0, size, _ in kinds:
+            if kind == "stairs":    # the ramp over the slabs rises k times as fast
+                assert np.all(scaled[i0:i0 + 4 * abs(size) - 1]), j
+        # up to the first staircase (after it the grass walk starts from another level, and its
+        # pull towards TERRAIN_HEIGHT may differ) grass is the same and pits k times as deep
+        end = min([i0 for kind, i0, *_ in kinds if kind == "stairs"], default=len(d))
+        assert np.all((same | scaled)[:end]), j
+        assert np.any(~same[:end]) == any(kind == "pit" and i0 < end for kind, i0, *_ in kinds)
+    assert min(n_kinds.values()) > 100, n_kinds
+
+
 def test_normal_statistics(gym_normal, jax_normal):
     # per-episode statistics (episodes are independent, so their standard errors are honest)
     y_g, y_j = gym_normal, jax_normal.y

@@ -310,7 +310,11 @@ def test_bad_input_is_refused_clearly(env):
         wj.make_env("bipedal_walker", hardcor=True)
     with pytest.raises(ValueError, match="substeps"):
         wj.make_env("bipedal_walker", substeps=0)
-    with pytest.raises(ValueError, match="normal courses have none"):
-        wj.make_env("bipedal_walker", obstacle_prob=0.5)
+    for option in ("obstacle_prob", "obstacle_scale"):
+        with pytest.raises(ValueError, match=f"{option}=0.5 changes hardcore obstacles; normal "
+                                             "courses have none"):
+            wj.make_env("bipedal_walker", **{option: 0.5})
     with pytest.raises(ValueError, match=r"must be in \[0, 1\]"):
         wj.make_env("bipedal_walker_hardcore", obstacle_prob=1.5)
+    with pytest.raises(ValueError, match=r"must be in \(0, 1\]"):
+        wj.make_env("bipedal_walker_hardcore", obstacle_scale=0.0)

@@ -87,7 +87,8 @@ class Terrain(NamedTuple):
 
 # ----------------------------------------------------------------------------------------- generate
 
-def generate(key: jax.Array, hardcore: bool, obstacle_prob: float = 1.0) -> Terrain:
+def generate(key: jax.Array, hardcore: bool, obstacle_prob: float = 1.0,
+             obstacle_scale: float = 1.0) -> Terrain:
     """A random course with the distribution of Gymnasium's ``_generate_terrain(hardcore)``.
 
     The same state machine (GRASS / STUMP / STAIRS / PIT, ``oneshot`` first steps, counters) and
@@ -99,6 +100,8 @@ def generate(key: jax.Array, hardcore: bool, obstacle_prob: float = 1.0) -> Terr
     Gymnasium always follows a grass stretch by an obstacle, here it does so with this
     probability and otherwise by more grass, as on a normal course. 1.0 is Gymnasium's hardcore
     (the same course for a key as without the option), 0.0 the normal course of that key.
+    ``obstacle_scale`` (static) scales the obstacles' heights: stumps, stair rises and pit depths
+    (widths, slab thickness and where obstacles lie stay as they are), 1.0 being Gymnasium's.
 
     The edge polyline keeps Gymnasium's quirks: in a pit it runs from the rim to the floor inside
     the wall boxes; over up-stairs it is a ramp lagging the slabs that rises up to 0.75*S above a
@@ -106,7 +109,7 @@ def generate(key: jax.Array, hardcore: bool, obstacle_prob: float = 1.0) -> Terr
     it stays below the treads. Boxes of an obstacle starting near the end may reach past x[-1].
     """
     hardcore = bool(hardcore)
-    obstacle_prob = float(obstacle_prob)
+    obstacle_prob, k_h = float(obstacle_prob), float(obstacle_scale)
     idx = jnp.arange(TERRAIN_LENGTH, dtype=jnp.int32)
 
     # Every draw any branch could make at each grid step, made up front (scanned over); a branch
@@ -148,11 +151,12 @@ def generate(key: jax.Array, hardcore: bool, obstacle_prob: float = 1.0) -> Terr
         hf = h_new.astype(_F32)
         cs, cp = c_stump.astype(_F32), c_pit.astype(_F32)
         stump_lo = jnp.stack([x, y])
-        stump_hi = jnp.stack([x + cs * _S, y + cs * _S])
-        pit_lo = jnp.stack([jnp.stack([x, y - 4 * _S]), jnp.stack([x + cp * _S, y - 4 * _S])])
+        stump_hi = jnp.stack([x + cs * _S, y + cs * _S * k_h])
+        depth = 4 * _S * k_h
+        pit_lo = jnp.stack([jnp.stack([x, y - depth]), jnp.stack([x + cp * _S, y - depth])])
         pit_hi = jnp.stack([jnp.stack([x + _S, y]), jnp.stack([x + (cp + 1) * _S, y])])
-        stair_lo = jnp.stack([x + s * STAIR_WIDTH * _S, y + (s * hf - 1) * _S], -1)
-        stair_hi = jnp.stack([x + (s + 1) * STAIR_WIDTH * _S, y + s * hf * _S], -1)
+        stair_lo = jnp.stack([x + s * STAIR_WIDTH * _S, y + (s * hf * k_h - 1) * _S], -1)
+        stair_hi = jnp.stack([x + (s + 1) * STAIR_WIDTH * _S, y + s * hf * k_h * _S], -1)
         lo = jnp.where(stairs_start, stair_lo,
                        jnp.where(pit_start, jnp.tile(pit_lo, (2, 1)), stump_lo))
         hi = jnp.where(stairs_start, stair_hi,
@@ -169,9 +173,9 @@ def generate(key: jax.Array, hardcore: bool, obstacle_prob: float = 1.0) -> Terr
         counter = jnp.where(pit_start, c_pit + 2, counter)
         counter = jnp.where(stump_start, c_stump, counter)
         counter = jnp.where(stairs_start, n_steps * STAIR_WIDTH, counter)
-        y_pit = orig_y - jnp.where(counter > 1, 4 * _S, 0.0)
+        y_pit = orig_y - jnp.where(counter > 1, depth, 0.0)
         ramp = (n_steps * STAIR_WIDTH - counter - h).astype(_F32) / STAIR_WIDTH
-        y_stairs = orig_y + ramp * h.astype(_F32) * _S
+        y_stairs = orig_y + ramp * h.astype(_F32) * _S * k_h
         y = jnp.where(is_grass, y + v_g, y)
         y = jnp.where(pit_run, y_pit, y)
         y = jnp.where(stairs_run, y_stairs, y)

@@ -33,8 +33,9 @@ servo; Newton with few iterations converges on the few active contacts (see the 
 Terrain: generated in JAX at every reset (:mod:`walkerjax.envs.bipedal_terrain`), carried in
 ``info["terrain"]``; the lidar is computed analytically against it (10 world-frame rays from the
 hull origin, closest hit, fraction of 160/30 m). The option ``obstacle_prob`` (hardcore, default
-1 = Gymnasium's) gives each grass stretch's obstacle only that chance: easier courses for a
-curriculum, e.g. warm starts through obstacle_prob 0.3 before the full hardcore.
+1 = Gymnasium's) gives each grass stretch's obstacle only that chance, and ``obstacle_scale``
+(default 1) scales the obstacles' heights (stumps, stair rises, pit depths): easier courses
+for a curriculum, e.g. warm starts through lower or fewer obstacles before the full hardcore.
 
 Reset: Gymnasium places the legs with violated hip joints and lets the first Box2D step resolve
 them. Here the walker starts from that resolved pose (the joint angles Box2D reaches after its
@@ -229,15 +230,20 @@ class BipedalWalker(MjxEnv):
 
     def __init__(self, hardcore: bool = False, substeps: int = 4, iterations: int = 4,
                  ls_iterations: int = 8, backend: str = "jax", warp_worlds: int = 1024,
-                 mujoco_threads: int = 0, obstacle_prob: float = 1.0):
+                 mujoco_threads: int = 0, obstacle_prob: float = 1.0,
+                 obstacle_scale: float = 1.0):
         if not isinstance(hardcore, (bool, np.bool_)):
             raise ValueError(f"hardcore must be True or False, got {hardcore!r}")
         if not 0.0 <= obstacle_prob <= 1.0:
             raise ValueError(f"obstacle_prob={obstacle_prob!r} must be in [0, 1] (the chance that a "
                              "grass stretch ends in an obstacle; 1 is Gymnasium's hardcore)")
-        if not hardcore and obstacle_prob != 1.0:
-            raise ValueError(f"obstacle_prob={obstacle_prob!r} thins hardcore obstacles; normal "
-                             "courses have none: use it with bipedal_walker_hardcore")
+        if not 0.0 < obstacle_scale <= 1.0:
+            raise ValueError(f"obstacle_scale={obstacle_scale!r} must be in (0, 1] (a factor on "
+                             "the obstacles' heights; 1 is Gymnasium's hardcore)")
+        for name, v in (("obstacle_prob", obstacle_prob), ("obstacle_scale", obstacle_scale)):
+            if not hardcore and v != 1.0:
+                raise ValueError(f"{name}={v!r} changes hardcore obstacles; normal courses have "
+                                 "none: use it with bipedal_walker_hardcore")
         if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or not 1 <= substeps <= 40:
             raise ValueError(f"substeps={substeps!r} must be an integer in 1..40 (physics steps per 20 ms)")
         if iterations < 1 or ls_iterations < 1:
@@ -251,7 +257,7 @@ class BipedalWalker(MjxEnv):
                          naconmax_per_env=n_pairs, njmax=4 * n_pairs + 8, warp_worlds=warp_worlds,
                          mujoco_threads=mujoco_threads)
         self.hardcore = bool(hardcore)
-        self.obstacle_prob = float(obstacle_prob)
+        self.obstacle_prob, self.obstacle_scale = float(obstacle_prob), float(obstacle_scale)
         self.n_corners = sum(len(c) for c, _ in _FEATURES)
         self.n_edges = sum(len(e) for _, e in _FEATURES)
         self._plane_mocap = np.array([model.body(f"plane{i}_{p}").mocapid[0]
@@ -282,7 +288,7 @@ class BipedalWalker(MjxEnv):
     # --- API -----------------------------------------------------------------------------------
     def reset(self, key: jax.Array) -> State:
         k_terrain, k_push = jax.random.split(key)
-        terrain = bt.generate(k_terrain, self.hardcore, self.obstacle_prob)
+        terrain = bt.generate(k_terrain, self.hardcore, self.obstacle_prob, self.obstacle_scale)
         push = jax.random.uniform(k_push, (), minval=-INITIAL_RANDOM, maxval=INITIAL_RANDOM)
         qvel = jnp.zeros(self.mj_model.nv).at[0].set(push / FPS / self._total_mass)
         data = self._data_at(self._qpos0, qvel, terrain)
