@@ -23,7 +23,7 @@ import numpy as np
 from common import table, write
 
 from walkerjax import evaluation
-from walkerjax.config_io import parse_value
+from walkerjax.config_io import parse_pairs
 from walkerjax.envs import bipedal_terrain as bt
 from walkerjax.train import load_run
 from walkerjax.training import Program
@@ -92,8 +92,7 @@ def main():
     args = p.parse_args()
     # Gymnasium's hardcore unless --set says otherwise (a curriculum run's own easier courses are
     # replaced too)
-    options = {"obstacle_prob": 1.0, "obstacle_scale": 1.0,
-               **{k: parse_value(v) for k, v in (o.split("=", 1) for o in args.options)}}
+    options = {"obstacle_prob": 1.0, "obstacle_scale": 1.0, **parse_pairs(args.options)}
     scale = float(options.get("obstacle_scale", 1.0))
     results, rows = {}, []
     for name in args.policies:

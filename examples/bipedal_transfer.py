@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 import walkerjax as wj
-from walkerjax.config_io import apply_overrides, load_config, parse_axis
+from walkerjax.config_io import apply_overrides, load_config, parse_axis, parse_pairs
 from walkerjax.sweep import grid_axes
 from walkerjax.train import save_run
 
@@ -203,16 +203,11 @@ def _axis(text: str) -> tuple[str, list]:
 
 
 def _stage(text: str) -> tuple[dict, int]:
-    """``OPTION=V[,OPTION=V...]:STEPS`` -> ({option: value}, steps); ``P:STEPS`` is short for
-    ``obstacle_prob=P:STEPS``."""
+    """``OPTION=V[,OPTION=V...]:STEPS`` -> ({option: value}, steps)."""
+    spec, _, steps = text.rpartition(":")
     try:
-        spec, steps = text.rsplit(":", 1)
-        options = {}
-        for item in spec.split(","):
-            name, value = item.split("=") if "=" in item else ("obstacle_prob", item)
-            options[name.strip()] = float(value)
-        stage = options, int(float(steps))
-    except ValueError:
+        stage = parse_pairs(spec.split(","), "--curriculum"), int(float(steps))
+    except ValueError:    # ConfigError included
         raise argparse.ArgumentTypeError(
             f"a curriculum stage is OPTION=V[,OPTION=V...]:STEPS, e.g. obstacle_scale=0.3:2000000, "
             f"got {text!r}") from None
