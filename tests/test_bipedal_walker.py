@@ -285,6 +285,25 @@ def test_hull_on_the_ground_ends_the_episode_with_minus_100(env, rollout):
     assert gap[end] <= 0.02 + 1e-4 and np.all(gap[:end] > 0.02 - 1e-4)
 
 
+def test_fall_reward_replaces_only_the_fall_and_evaluations_drop_it(env, rollout):
+    """``fall_reward=-10``: the same zero-action episode as the default env, step for step, but
+    the falling step earns -10 instead of -100; evaluations score with Gymnasium's -100."""
+    shaped = wj.make_env("bipedal_walker", auto_reset=False, fall_reward=-10.0)
+    start = env.reset(jax.random.PRNGKey(0))
+    _, (_, _, _, r, done) = rollout(start, jnp.zeros((150, 4)))
+    r2, done2 = jax.jit(lambda s: jax.lax.scan(
+        lambda s, _: (lambda s2: (s2, (s2.reward, s2.done)))(shaped.step(s, jnp.zeros(4))),
+        s, None, length=150)[1])(start)
+    end = int(np.argmax(np.asarray(done) > 0))
+    np.testing.assert_array_equal(np.asarray(done2), np.asarray(done))
+    np.testing.assert_array_equal(np.asarray(r2)[:end], np.asarray(r)[:end])
+    assert float(r[end]) == -100.0 and float(r2[end]) == -10.0
+    from walkerjax.envs import evaluation_options
+    assert evaluation_options("bipedal_walker", {"fall_reward": -10.0, "substeps": 4}) == {"substeps": 4}
+    with pytest.raises(ValueError, match=r"fall_reward=5.0 must be a number in \[-1000, 0\]"):
+        wj.make_env("bipedal_walker", fall_reward=5.0)
+
+
 def test_episode_limits_are_gymnasiums():
     from walkerjax.evaluation import episode_length
     assert episode_length(wj.make_env("bipedal_walker", auto_reset=False)) == 1600

@@ -238,7 +238,7 @@ class Program:
     @property
     def eval_overrides(self) -> dict:
         """Env options an evaluation of this program's policies uses: the run's ``env_overrides``
-        but those that only move training starts (:func:`walkerjax.envs.evaluation_options`),
+        but those that only shape training (:func:`walkerjax.envs.evaluation_options`),
         on the physics backend it trained on (``"auto"`` resolved)."""
         return {**evaluation_options(self.config.env, self.config.env_overrides),
                 "backend": self.backend}

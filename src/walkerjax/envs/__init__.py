@@ -77,9 +77,9 @@ def has_expert(name: str) -> bool:
 
 
 def evaluation_options(name: str, options: dict) -> dict:
-    """``options`` less env ``name``'s ``start_options``, the options that only move where
-    training episodes start (BipedalWalker's ``spawn``): evaluations start where the task does."""
-    drop = getattr(_REGISTRY[name][0], "start_options", ()) if name in _REGISTRY else ()
+    """``options`` less env ``name``'s ``training_options``, the options that only shape training
+    (BipedalWalker's ``spawn`` and ``fall_reward``): evaluations start and score as the task does."""
+    drop = getattr(_REGISTRY[name][0], "training_options", ()) if name in _REGISTRY else ()
     return {k: v for k, v in dict(options).items() if k not in drop}
 
 

@@ -39,6 +39,9 @@ for a curriculum, e.g. warm starts through lower or fewer obstacles before the f
 ``spawn="course"`` (training only: evaluations start on the pad, as Gymnasium's episodes do)
 starts each episode at a random grid point of the course with open ground under the legs
 instead of on the start pad, so a learner meets every obstacle of its courses, not only the first.
+``fall_reward`` (training only: evaluations score a fall -100, as Gymnasium does) replaces the
+-100 of a fall, so a learner need not trade walking against a penalty that dwarfs the 300 a whole
+course earns.
 
 Reset: Gymnasium places the legs with violated hip joints and lets the first Box2D step resolve
 them. Here the walker starts from that resolved pose (the joint angles Box2D reaches after its
@@ -235,12 +238,12 @@ class BipedalWalker(MjxEnv):
     supports_native = True
     native_model_fields = ("dof_frictionloss", "tendon_range")   # step_model's motor caps, limits
     costly_reset = True          # a course, the reset kinematics and the lidar per fresh episode
-    start_options = ("spawn",)   # options that only move training starts: evaluations drop them
+    training_options = ("spawn", "fall_reward")   # options that only shape training: evaluations drop them
 
     def __init__(self, hardcore: bool = False, substeps: int = 4, iterations: int = 4,
                  ls_iterations: int = 8, backend: str = "jax", warp_worlds: int = 1024,
                  mujoco_threads: int = 0, obstacle_prob: float = 1.0,
-                 obstacle_scale: float = 1.0, spawn: str = "start"):
+                 obstacle_scale: float = 1.0, spawn: str = "start", fall_reward: float = -100.0):
         if not isinstance(hardcore, (bool, np.bool_)):
             raise ValueError(f"hardcore must be True or False, got {hardcore!r}")
         if not 0.0 <= obstacle_prob <= 1.0:
@@ -256,6 +259,10 @@ class BipedalWalker(MjxEnv):
         if spawn not in SPAWNS:
             raise ValueError(f"spawn={spawn!r} must be one of {SPAWNS}: 'start' on the start pad "
                              "(Gymnasium's), 'course' anywhere on open ground of the course")
+        if isinstance(fall_reward, bool) or not isinstance(fall_reward, (int, float, np.number)) \
+                or not -1000.0 <= fall_reward <= 0.0:
+            raise ValueError(f"fall_reward={fall_reward!r} must be a number in [-1000, 0] (the "
+                             "reward of the step that falls; -100 is Gymnasium's)")
         if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or not 1 <= substeps <= 40:
             raise ValueError(f"substeps={substeps!r} must be an integer in 1..40 (physics steps per 20 ms)")
         if iterations < 1 or ls_iterations < 1:
@@ -271,6 +278,7 @@ class BipedalWalker(MjxEnv):
         self.hardcore = bool(hardcore)
         self.obstacle_prob, self.obstacle_scale = float(obstacle_prob), float(obstacle_scale)
         self.spawn = spawn
+        self.fall_reward = float(fall_reward)
         self.n_corners = sum(len(c) for c, _ in _FEATURES)
         self.n_edges = sum(len(e) for _, e in _FEATURES)
         self._plane_mocap = np.array([model.body(f"plane{i}_{p}").mocapid[0]
@@ -366,7 +374,7 @@ class BipedalWalker(MjxEnv):
         # info, as Brax's AutoResetWrapper does.
         reward = shaping - self._shaping(data0.qpos) - 0.00035 * MOTORS_TORQUE * jnp.sum(a)
         fell = hull_touch | (x < 0) | unstable
-        reward = jnp.where(fell, -100.0, reward)
+        reward = jnp.where(fell, self.fall_reward, reward)
         finished = x > FINISH_X
         done = (fell | finished).astype(jnp.float32)
         _, hstate = heur.heuristic(state.info["heuristic"], state.obs)
