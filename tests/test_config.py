@@ -300,7 +300,8 @@ OTHER_VALUE = dict(learning_rate=1e-3, clip_eps=0.3, clip_eps_final=0.05, vf_coe
                    ent_coef=0.02, ent_coef_final=0.004, gamma=0.97, gae_lambda=0.9,
                    max_grad_norm=2.0, reward_scale=3.0, reward_clip=4.0, beta0=0.7,
                    beta_decay=0.25, max_kl=0.02, cg_damping=0.3, backtrack_coef=0.6,
-                   bc_learning_rate=3e-3, std_scale=0.5, std_scale_final=0.2, value_warmup=0.1)
+                   bc_learning_rate=3e-3, std_scale=0.5, std_scale_final=0.2, value_warmup=0.1,
+                   obs_stats_count=1e4)
 
 
 def test_every_float_hyperparameter_of_the_config_is_a_numeric_field():
@@ -320,7 +321,8 @@ def test_a_numeric_field_changes_only_its_traced_value(field):
     """Changing one numeric field keeps the static key (the compiled program) and changes exactly
     that field's leaf of the HParams the program takes as an argument: in ``hparams()`` (train)
     and in the sweep's stacked job axis."""
-    base = TrainConfig(num_envs=16, algo="trpo" if field in ALGO_FIELDS["trpo"] else "ppo").validate()
+    base = TrainConfig(num_envs=16, algo="trpo" if field in ALGO_FIELDS["trpo"] else "ppo",
+                       bc_init=field == "obs_stats_count").validate()   # it caps a start's count
     other = base.replace(**{field: OTHER_VALUE[field]}).validate()
     assert OTHER_VALUE[field] != getattr(base, field)
     assert other.static_key() == base.static_key()

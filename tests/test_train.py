@@ -813,6 +813,31 @@ def test_warm_start_restores_the_source_params_exactly(norm_run, source_dir):
                            atol=1e-3)
 
 
+def test_obs_stats_count_caps_the_warm_start_count(norm_run, source_dir):
+    """``obs_stats_count=N``: the warm start's observation statistics start with N samples (mean
+    and variance unchanged), so the first iteration merges its rollout as with N old samples:
+    Chan's merge re-derived in numpy. Without a starting statistic the field is refused."""
+    n0 = float(BASE.batch_size)
+    cfg = warm_config(source_dir).replace(obs_stats_count=n0)
+    program, hp = Program(cfg), cfg.hparams()
+    saved = load_warm_start(program)["obs_stats"]
+    assert float(saved.count) > 4 * n0
+    state, _ = jax.jit(program.init)(jax.random.PRNGKey(0), hp, load_warm_start(program))
+    assert float(state.obs_stats.count) == n0
+    assert_trees_equal((state.obs_stats.mean, state.obs_stats.var), (saved.mean, saved.var))
+    _, traj = jax.jit(lambda s: rollout.rollout(program, s))(state)    # the iteration's rollout
+    after, _ = jax.jit(program.iteration)(state, hp)
+    b = np.asarray(traj.raw_obs, np.float64).reshape(-1, saved.mean.shape[0])
+    m0, v0, nb = np.asarray(saved.mean, np.float64), np.asarray(saved.var, np.float64), len(b)
+    mean = (n0 * m0 + b.sum(0)) / (n0 + nb)
+    var = (n0 * (v0 + (m0 - mean) ** 2) + ((b - mean) ** 2).sum(0)) / (n0 + nb)
+    np.testing.assert_allclose(after.obs_stats.mean, mean, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(after.obs_stats.var, var, rtol=1e-4, atol=1e-7)
+    assert float(after.obs_stats.count) == n0 + nb
+    with pytest.raises(ConfigError, match="obs_stats_count.*bc_init=True or init_from"):
+        NORM.replace(obs_stats_count=n0).validate()
+
+
 @pytest.mark.parametrize("changes, text", [
     (dict(policy_hidden=(8,)), "policy/value hidden sizes ((16, 16), (16, 16)) there vs "
                                "((8,), (16, 16)) here"),

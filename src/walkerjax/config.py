@@ -209,6 +209,7 @@ class TrainConfig:
     max_grad_norm: float = traced(0.5, _number(0, open_low=True))
     reward_scale: float = traced(1.0, _number(0, open_low=True))   # multiplies the learner's (normalised, when normalize_reward) reward
     reward_clip: float = traced(10.0, _number(0, open_low=True))   # normalize_reward: normalised rewards clipped to +-reward_clip
+    obs_stats_count: float = traced(float("inf"), _number(0, open_low=True))   # cap on the starting (init_from / bc_init) observation statistics' sample count: the new env's data moves them sooner
     beta0: float = traced(0.0, _number(0), "ppo")               # imitation weight at the start (0: no imitation term)
     beta_decay: float = traced(0.5, _number(0, open_low=True), "ppo")   # linear: fraction of training until beta = 0; exponential: e-folding fraction
     max_kl: float = traced(0.01, _number(0, open_low=True), "trpo")
@@ -317,6 +318,11 @@ class TrainConfig:
         if self.freeze_obs_stats and not (self.bc_init or self.init_from is not None):
             bad("freeze_obs_stats", "would keep empty statistics (mean 0, variance 1): it is for "
                                     "a policy that starts trained, with bc_init=True or init_from")
+        if self.obs_stats_count != float("inf") and not (
+                self.updates_obs_stats and (self.bc_init or self.init_from is not None)):
+            bad("obs_stats_count", "caps the sample count of observation statistics a run starts "
+                                   "with and then updates: it needs normalize_obs=True, "
+                                   "freeze_obs_stats=False and bc_init=True or init_from")
         if self.init_from is not None:
             for f, clash in (("bc_init", self.bc_init), ("algo", self.algo == "bc")):
                 if clash:

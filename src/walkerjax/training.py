@@ -122,7 +122,8 @@ class Program:
 
         ``start`` (a params dict with :data:`PARAM_KEYS`, from :func:`walkerjax.train.load_warm_start`)
         is a warm start: its policy, value and normaliser statistics replace the fresh ones (and
-        the statistics keep updating, the observation ones unless ``freeze_obs_stats``). The
+        the statistics keep updating, the observation ones unless ``freeze_obs_stats``, their
+        sample count capped at ``obs_stats_count``). The
         optimiser, the envs and the return accumulator start fresh either way; the env keys are
         those of a fresh run with the same seed."""
         c = self.config
@@ -133,6 +134,8 @@ class Program:
         bc_metrics = {}
         if self.clones:
             policy, obs_stats, bc_metrics = bc.behaviour_cloning(self, k_bc, policy, hp)
+        # a starting count of N samples: the next N new ones weigh as much as all the old
+        obs_stats = obs_stats._replace(count=jnp.minimum(obs_stats.count, hp.obs_stats_count))
         opt_state = self.algorithm.init_opt_state(policy, value, hp)
         env_state = jax.vmap(self.env.reset)(jax.random.split(k_env, c.num_envs))
         if c.stagger_episodes != "off":
