@@ -7,11 +7,16 @@
 
     python benchmarks/warp_gpu_check.py --jobs 4 --num-envs 1024
 Prints the differences and writes warp_gpu_check.json (under $OUT or benchmarks/results/).
+It sets ``WALKERJAX_WARP_SWEEPS=1`` (walkerjax refuses Warp sweeps on CUDA otherwise: they
+crashed there). ``--graph-mode NONE`` (or another ``warp.JaxCallableGraphMode`` name) runs
+MuJoCo Warp without its default CUDA-graph capture, to tell whether the capture is what crashes;
+run it with ``CUDA_LAUNCH_BLOCKING=1``, one setting per process (the crash ends the process).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 
 import jax
 import numpy as np
@@ -55,12 +60,17 @@ def main():
     p.add_argument("--jobs", type=int, default=4)
     p.add_argument("--num-envs", type=int, default=1024)
     p.add_argument("--rollout-length", type=int, default=32)
+    p.add_argument("--graph-mode", default="", help="MuJoCo Warp graph mode, e.g. NONE (default: MJX's)")
+    p.add_argument("--skip-tracking", action="store_true", help="only the sweep check")
     args = p.parse_args()
+    os.environ["WALKERJAX_WARP_SWEEPS"] = "1"
+    os.environ["WALKERJAX_WARP_GRAPH_MODE"] = args.graph_mode
     dev = jax.devices()[0]
-    result = {"device": getattr(dev, "device_kind", dev.platform)}
-    result["bipedal_tracking"] = bipedal_tracking(256)
-    print(result["bipedal_tracking"], flush=True)
-    write("warp_gpu_check", result)
+    result = {"device": getattr(dev, "device_kind", dev.platform), "graph_mode": args.graph_mode}
+    if not args.skip_tracking:
+        result["bipedal_tracking"] = bipedal_tracking(256)
+        print(result["bipedal_tracking"], flush=True)
+        write("warp_gpu_check", result)
     result["sweep_vs_alone"] = sweep_vs_alone(args.jobs, args.num_envs, args.rollout_length)
     print({k: v for k, v in result["sweep_vs_alone"].items() if not k.endswith("_alone")})
     write("warp_gpu_check", result)

@@ -68,3 +68,17 @@ def test_sweep_on_warp_matches_the_job_run_alone():
     for k in ("rollout_reward", "value_loss", "policy_loss"):
         np.testing.assert_allclose(swept.metrics[1][k], alone.metrics[k], rtol=1e-4, atol=1e-7)
     assert not np.allclose(swept.metrics[0]["rollout_reward"], swept.metrics[1]["rollout_reward"])
+
+
+def test_warp_graph_mode_comes_from_the_environment(monkeypatch):
+    """``$WALKERJAX_WARP_GRAPH_MODE`` (the diagnostic knob of benchmarks/warp_gpu_check.py) sets
+    MuJoCo Warp's graph mode of a Warp env, and only that; a name that is no mode is refused."""
+    from mujoco.mjx.warp import types as warp_types
+    default = wj.make_env("passive_walker", backend="warp", warp_worlds=2).unwrapped
+    monkeypatch.setenv("WALKERJAX_WARP_GRAPH_MODE", "none")
+    env = wj.make_env("passive_walker", backend="warp", warp_worlds=2).unwrapped
+    assert env.mjx_model.opt._impl.graph_mode == warp_types.GraphMode.NONE
+    assert default.mjx_model.opt._impl.graph_mode == warp_types.GraphMode.JAX   # MJX's on a CPU
+    monkeypatch.setenv("WALKERJAX_WARP_GRAPH_MODE", "FAST")
+    with pytest.raises(ValueError, match="'FAST' is not a Warp graph mode; use one of .*NONE"):
+        wj.make_env("passive_walker", backend="warp")

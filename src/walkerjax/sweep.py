@@ -20,6 +20,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import itertools
+import os
 import sys
 import time
 import warnings
@@ -437,11 +438,16 @@ def sweep(config: TrainConfig, grid: Mapping[Any, Sequence[Any]], *, devices=Non
     return result
 
 
+WARP_SWEEPS_VAR = "WALKERJAX_WARP_SWEEPS"
+
+
 def _warp_jobs_run_here() -> bool:
     """Whether several jobs can share MuJoCo Warp's worlds on this machine: on Warp's CPU device
     (tests/test_warp_backend.py), not on CUDA, where the sweep's init ended in
-    CUDA_ERROR_ILLEGAL_ADDRESS (4 jobs x 1,024 envs, one H100, 2026-12-23; one job trains)."""
-    return jax.default_backend() != "gpu"
+    CUDA_ERROR_ILLEGAL_ADDRESS (4 jobs x 1,024 envs, one H100, 2026-12-23; one job trains).
+    ``$WALKERJAX_WARP_SWEEPS=1`` allows them on CUDA too, to check a fix
+    (``benchmarks/warp_gpu_check.py`` sets it)."""
+    return jax.default_backend() != "gpu" or os.environ.get(WARP_SWEEPS_VAR) == "1"
 
 
 def _physics_for_jobs(config: TrainConfig, jobs: int) -> TrainConfig:

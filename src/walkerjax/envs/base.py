@@ -17,6 +17,7 @@ lists in ``derived_fields``, ``replace`` and ``where``.
 from __future__ import annotations
 
 import dataclasses
+import os
 from typing import Any, Callable
 
 import jax
@@ -141,6 +142,24 @@ def check_protocol(env: Env) -> Env:
     return env
 
 
+WARP_GRAPH_MODE_VAR = "WALKERJAX_WARP_GRAPH_MODE"
+
+
+def warp_graph_mode():
+    """MuJoCo Warp's CUDA-graph mode from ``$WALKERJAX_WARP_GRAPH_MODE`` (a
+    ``warp.JaxCallableGraphMode`` name: NONE, JAX, WARP, WARP_STAGED, WARP_STAGED_EX), or None
+    for MJX's default (WARP on CUDA, JAX on the CPU). A diagnostic knob: ``benchmarks/warp_gpu_check.py --graph-mode``."""
+    name = os.environ.get(WARP_GRAPH_MODE_VAR, "").strip().upper()
+    if not name:
+        return None
+    from mujoco.mjx.warp import types as warp_types
+    modes = [m for m in dir(warp_types.GraphMode) if m.isupper()]
+    if name not in modes:
+        raise ValueError(f"{WARP_GRAPH_MODE_VAR}={name!r} is not a Warp graph mode; use one of "
+                         f"{', '.join(modes)}, or unset it for MJX's default")
+    return getattr(warp_types.GraphMode, name)
+
+
 class MjxEnv(Env):
     """Base class: holds the MuJoCo model, its MJX copy and the physics backend.
 
@@ -181,7 +200,9 @@ class MjxEnv(Env):
         self.warp_worlds = int(warp_worlds)
         # On this process's first device: with several hosts, jax.devices()[0] may belong to another.
         impl = "jax" if backend == "mujoco" else backend   # mujoco: kinematics at reset only
-        self.mjx_model = mjx.put_model(mj_model, impl=impl, device=jax.local_devices()[0])
+        mode = warp_graph_mode() if backend == "warp" else None
+        kw = {} if mode is None else {"graph_mode": mode}   # (NONE is 0)
+        self.mjx_model = mjx.put_model(mj_model, impl=impl, device=jax.local_devices()[0], **kw)
         from walkerjax.envs.native import NativePhysics, resolve_threads
         resolve_threads(mujoco_threads)   # checked on every backend, used on "mujoco"
         self.native = None
