@@ -148,7 +148,8 @@ WARP_GRAPH_MODE_VAR = "WALKERJAX_WARP_GRAPH_MODE"
 def warp_graph_mode():
     """MuJoCo Warp's CUDA-graph mode from ``$WALKERJAX_WARP_GRAPH_MODE`` (a
     ``warp.JaxCallableGraphMode`` name: NONE, JAX, WARP, WARP_STAGED, WARP_STAGED_EX), or None
-    for MJX's default (WARP on CUDA, JAX on the CPU). A diagnostic knob: ``benchmarks/warp_gpu_check.py --graph-mode``."""
+    for MJX's default (WARP on CUDA, JAX on the CPU). A diagnostic knob
+    (``benchmarks/warp_gpu_check.py --graph-mode``)."""
     name = os.environ.get(WARP_GRAPH_MODE_VAR, "").strip().upper()
     if not name:
         return None
