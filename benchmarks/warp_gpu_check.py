@@ -25,6 +25,8 @@ from common import write
 
 import walkerjax as wj
 from walkerjax.bench import expert_qpos
+from walkerjax.envs.base import WARP_GRAPH_MODE_VAR
+from walkerjax.sweep import WARP_SWEEPS_VAR
 
 CURVES = ("rollout_reward", "value_loss", "policy_loss")
 
@@ -63,8 +65,8 @@ def main():
     p.add_argument("--graph-mode", default="", help="MuJoCo Warp graph mode, e.g. NONE (default: MJX's)")
     p.add_argument("--skip-tracking", action="store_true", help="only the sweep check")
     args = p.parse_args()
-    os.environ["WALKERJAX_WARP_SWEEPS"] = "1"
-    os.environ["WALKERJAX_WARP_GRAPH_MODE"] = args.graph_mode
+    os.environ[WARP_SWEEPS_VAR] = "1"
+    os.environ[WARP_GRAPH_MODE_VAR] = args.graph_mode
     dev = jax.devices()[0]
     result = {"device": getattr(dev, "device_kind", dev.platform), "graph_mode": args.graph_mode}
     if not args.skip_tracking:

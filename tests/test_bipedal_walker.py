@@ -30,11 +30,10 @@ def env():
 ROLLOUT_STEPS = 150      # every rollout below runs this many steps: one compiled program for all
 
 
-@pytest.fixture(scope="module")
-def rollout(env):
+def make_rollout(env):
     """``(state, actions (T, 4)) -> (None, per-step (qpos, qvel, obs, reward, done) of the T
-    steps)``; the actions are padded with zeros to ``ROLLOUT_STEPS`` (later steps do not change
-    earlier ones), so every T shares one compiled scan."""
+    steps)`` of ``env``; the actions are padded with zeros to ``ROLLOUT_STEPS`` (later steps do
+    not change earlier ones), so every T shares one compiled scan."""
     @jax.jit
     def run(state, actions):
         def body(s, a):
@@ -48,6 +47,11 @@ def rollout(env):
         out = run(state, jnp.zeros((ROLLOUT_STEPS, 4), actions.dtype).at[:n].set(actions))
         return None, jax.tree.map(lambda x: x[:n], out)
     return padded
+
+
+@pytest.fixture(scope="module")
+def rollout(env):
+    return make_rollout(env)
 
 
 def _box2d_world_like_gymnasium():
@@ -291,9 +295,7 @@ def test_fall_reward_replaces_only_the_fall_and_evaluations_drop_it(env, rollout
     shaped = wj.make_env("bipedal_walker", auto_reset=False, fall_reward=-10.0)
     start = env.reset(jax.random.PRNGKey(0))
     _, (_, _, _, r, done) = rollout(start, jnp.zeros((150, 4)))
-    r2, done2 = jax.jit(lambda s: jax.lax.scan(
-        lambda s, _: (lambda s2: (s2, (s2.reward, s2.done)))(shaped.step(s, jnp.zeros(4))),
-        s, None, length=150)[1])(start)
+    _, (_, _, _, r2, done2) = make_rollout(shaped)(start, jnp.zeros((150, 4)))
     end = int(np.argmax(np.asarray(done) > 0))
     np.testing.assert_array_equal(np.asarray(done2), np.asarray(done))
     np.testing.assert_array_equal(np.asarray(r2)[:end], np.asarray(r)[:end])

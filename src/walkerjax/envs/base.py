@@ -154,7 +154,7 @@ def warp_graph_mode():
     if not name:
         return None
     from mujoco.mjx.warp import types as warp_types
-    modes = [m for m in dir(warp_types.GraphMode) if m.isupper()]
+    modes = list(warp_types.GraphMode.__members__)
     if name not in modes:
         raise ValueError(f"{WARP_GRAPH_MODE_VAR}={name!r} is not a Warp graph mode; use one of "
                          f"{', '.join(modes)}, or unset it for MJX's default")
