@@ -11,7 +11,7 @@ import pytest
 from walkerjax.cli import main
 
 ARGS = ["bench", "--envs", "passive_walker", "--backends", "mujoco", "warp", "--batches", "8",
-        "--jobs", "2", "--iterations", "2", "--rollout-length", "8", "--physics-steps", "10",
+        "--jobs", "2", "--iterations", "2", "--rollout-length", "8", "--physics-steps", "100",
         "--no-cached-run", "--no-brax", "--set", "epochs=2", "minibatches=2",
         "policy_hidden=[16,16]", "value_hidden=[16,16]"]
 
