@@ -345,6 +345,26 @@ def test_sweep_of_several_jobs_keeps_off_warp_where_its_jobs_cannot_share_the_wo
         sweep(warp, {"seed": [0, 1]}, progress=False)
 
 
+def test_warp_sweeps_run_on_a_gpu_only_without_the_cuda_graph_capture(monkeypatch):
+    """On CUDA (simulated) several jobs share MuJoCo Warp's worlds only with the graph mode that
+    ran there (NONE) or with the diagnostic override; MJX's default capture is refused."""
+    sweep_module = importlib.import_module("walkerjax.sweep")
+    for var in (sweep_module.WARP_GRAPH_MODE_VAR, sweep_module.WARP_SWEEPS_VAR):
+        monkeypatch.delenv(var, raising=False)
+    assert sweep_module._warp_jobs_run_here()                       # this CPU: Warp's CPU device
+    monkeypatch.setattr(sweep_module.jax, "default_backend", lambda: "gpu")
+    assert not sweep_module._warp_jobs_run_here()
+    for mode, runs in (("WARP", False), ("none", True), (" NONE ", True), ("JAX", False)):
+        monkeypatch.setenv(sweep_module.WARP_GRAPH_MODE_VAR, mode)
+        assert sweep_module._warp_jobs_run_here() is runs, mode
+    monkeypatch.setenv(sweep_module.WARP_GRAPH_MODE_VAR, "WARP")
+    monkeypatch.setenv(sweep_module.WARP_SWEEPS_VAR, "1")
+    assert sweep_module._warp_jobs_run_here()
+    monkeypatch.delenv(sweep_module.WARP_SWEEPS_VAR)
+    with pytest.raises(ConfigError, match="WALKERJAX_WARP_GRAPH_MODE=NONE"):
+        sweep_module._physics_for_jobs(BASE.replace(backend="warp"), 2)
+
+
 def test_sweep_best_on_eval_keeps_each_jobs_best_params():
     """eval_every=1 in a sweep: every job is evaluated before training and after each segment on
     the courses of reset seed 1000, as train() evaluates the same job alone, and the params kept

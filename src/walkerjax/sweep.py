@@ -35,6 +35,7 @@ from walkerjax.best_on_eval import JobsOnEval, best_of
 from walkerjax.config import NUMERIC_FIELDS, ConfigError, HParams, TrainConfig
 from walkerjax.config_io import from_dict
 from walkerjax.envs import resolve_backend
+from walkerjax.envs.base import WARP_GRAPH_MODE_VAR
 from walkerjax.envs.wrappers import JOB_AXIS
 from walkerjax.reporting import ProgressPrinter, run_info, write_json
 from walkerjax.train import compile_once, load_warm_start
@@ -443,11 +444,15 @@ WARP_SWEEPS_VAR = "WALKERJAX_WARP_SWEEPS"
 
 def _warp_jobs_run_here() -> bool:
     """Whether several jobs can share MuJoCo Warp's worlds on this machine: on Warp's CPU device
-    (tests/test_warp_backend.py), not on CUDA, where the sweep's init ended in
-    CUDA_ERROR_ILLEGAL_ADDRESS (4 jobs x 1,024 envs, one H100, 2026-12-23; one job trains).
-    ``$WALKERJAX_WARP_SWEEPS=1`` allows them on CUDA too, to check a fix
-    (``benchmarks/warp_gpu_check.py`` sets it)."""
-    return jax.default_backend() != "gpu" or os.environ.get(WARP_SWEEPS_VAR) == "1"
+    (tests/test_warp_backend.py); on CUDA only without Warp's CUDA-graph capture
+    (``$WALKERJAX_WARP_GRAPH_MODE=NONE``): with MJX's default capture (``WARP``) the sweep's init
+    ended in CUDA_ERROR_ILLEGAL_ADDRESS (4 jobs x 1,024 envs, one H100, 2026-12-23) or hung
+    (2 x 8, one H200, 2026-12-24), while ``NONE`` ran a 2 x 8 sweep whose curves follow the job
+    alone (same H200; ``benchmarks/warp_gpu_check.py --graph-mode NONE``). ``$WALKERJAX_WARP_SWEEPS=1``
+    allows them with any mode, to check a fix."""
+    if jax.default_backend() != "gpu" or os.environ.get(WARP_SWEEPS_VAR) == "1":
+        return True
+    return os.environ.get(WARP_GRAPH_MODE_VAR, "").strip().upper() == "NONE"
 
 
 def _physics_for_jobs(config: TrainConfig, jobs: int) -> TrainConfig:
@@ -461,10 +466,12 @@ def _physics_for_jobs(config: TrainConfig, jobs: int) -> TrainConfig:
         return config
     if config.backend == "auto":
         return config.replace(backend="jax")
-    raise ConfigError(f"backend='warp' is invalid for a sweep of {jobs} jobs per device on a GPU: "
-                      "several jobs sharing MuJoCo Warp's worlds crash on CUDA (illegal memory "
-                      "access in the sweep's init). Set backend='jax' (or 'auto', which picks it "
-                      "here), or train the jobs one by one with train()")
+    raise ConfigError(f"backend='warp' is invalid for a sweep of {jobs} jobs per device on a GPU "
+                      "with MuJoCo Warp's CUDA-graph capture: several jobs sharing its worlds "
+                      "crash on CUDA (illegal memory access in the sweep's init). Set "
+                      "backend='jax' (or 'auto', which picks it here), set "
+                      f"{WARP_GRAPH_MODE_VAR}=NONE to run Warp without the capture, "
+                      "or train the jobs one by one with train()")
 
 
 def _store(chunk, metrics, params, per_job_metrics, per_job_params) -> None:
