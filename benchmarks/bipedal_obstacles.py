@@ -12,7 +12,8 @@ walks ``--episodes`` deterministic hardcore episodes (reset seed ``--seed``, the
 it trained on; ``--set`` changes hardcore env options such as ``obstacle_scale`` or
 ``obstacle_prob``). Per obstacle kind (stump, stairs up, stairs down, pit): how many the policy
 crossed, fell at (within 1 m before it or on it) and stopped before (the time limit ended the
-episode in front of it); per episode how it ended (finish, fall at an obstacle, fall on open grass, time limit).
+episode in front of it); per episode how it ended (finish, fall at an obstacle, fall on open
+grass, time limit).
 Prints the table and writes ``bipedal_obstacles.json``.
 """
 
@@ -142,13 +143,13 @@ def main():
         elif name == "expert":
             summary, traj = evaluation.evaluate("bipedal_walker_hardcore", "expert", args.episodes,
                                                 args.seed, env_overrides=options)
+            per_kind, ends = episode_ends(traj, scale)
         else:
             program, params = load_run(name)
             cfg = program.config
             cfg = dataclasses.replace(cfg, env="bipedal_walker_hardcore", episode_seconds=None,
                                       env_overrides={**cfg.env_overrides, **options})
             summary, traj = Program(cfg).evaluate([params], [args.seed], args.episodes)[0]
-        if name != "box2d-expert":
             per_kind, ends = episode_ends(traj, scale)
         kinds = {kind: {o: per_kind[(kind, o)] for o in ("crossed", "fell at", "stopped before")}
                  for kind in KINDS}

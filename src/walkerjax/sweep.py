@@ -448,8 +448,8 @@ def _warp_jobs_run_here() -> bool:
     (``$WALKERJAX_WARP_GRAPH_MODE=NONE``): with MJX's default capture (``WARP``) the sweep's init
     ended in CUDA_ERROR_ILLEGAL_ADDRESS (4 jobs x 1,024 envs, one H100, 2026-12-23) or hung
     (2 x 8, one H200, 2026-12-24), while ``NONE`` ran a 2 x 8 sweep whose curves follow the job
-    alone (same H200; ``benchmarks/warp_gpu_check.py --graph-mode NONE``). ``$WALKERJAX_WARP_SWEEPS=1``
-    allows them with any mode, to check a fix."""
+    alone (same H200; ``benchmarks/warp_gpu_check.py --graph-mode NONE``).
+    ``$WALKERJAX_WARP_SWEEPS=1`` allows them with any mode, to check a fix."""
     if jax.default_backend() != "gpu" or os.environ.get(WARP_SWEEPS_VAR) == "1":
         return True
     return os.environ.get(WARP_GRAPH_MODE_VAR, "").strip().upper() == "NONE"
@@ -468,7 +468,7 @@ def _physics_for_jobs(config: TrainConfig, jobs: int) -> TrainConfig:
         return config.replace(backend="jax")
     raise ConfigError(f"backend='warp' is invalid for a sweep of {jobs} jobs per device on a GPU "
                       "with MuJoCo Warp's CUDA-graph capture: several jobs sharing its worlds "
-                      "crash on CUDA (illegal memory access in the sweep's init). Set "
+                      "crash or hang on CUDA (in the sweep's init). Set "
                       "backend='jax' (or 'auto', which picks it here), set "
                       f"{WARP_GRAPH_MODE_VAR}=NONE to run Warp without the capture, "
                       "or train the jobs one by one with train()")
