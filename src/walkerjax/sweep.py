@@ -35,7 +35,7 @@ from walkerjax.best_on_eval import JobsOnEval, best_of
 from walkerjax.config import NUMERIC_FIELDS, ConfigError, HParams, TrainConfig
 from walkerjax.config_io import from_dict
 from walkerjax.envs import resolve_backend
-from walkerjax.envs.base import WARP_GRAPH_MODE_VAR
+from walkerjax.envs.base import WARP_GRAPH_MODE_VAR, warp_graph_mode_name
 from walkerjax.envs.wrappers import JOB_AXIS
 from walkerjax.reporting import ProgressPrinter, run_info, write_json
 from walkerjax.train import compile_once, load_warm_start
@@ -452,7 +452,7 @@ def _warp_jobs_run_here() -> bool:
     ``$WALKERJAX_WARP_SWEEPS=1`` allows them with any mode, to check a fix."""
     if jax.default_backend() != "gpu" or os.environ.get(WARP_SWEEPS_VAR) == "1":
         return True
-    return os.environ.get(WARP_GRAPH_MODE_VAR, "").strip().upper() == "NONE"
+    return warp_graph_mode_name() == "NONE"
 
 
 def _physics_for_jobs(config: TrainConfig, jobs: int) -> TrainConfig:

@@ -145,12 +145,17 @@ def check_protocol(env: Env) -> Env:
 WARP_GRAPH_MODE_VAR = "WALKERJAX_WARP_GRAPH_MODE"
 
 
+def warp_graph_mode_name() -> str:
+    """``$WALKERJAX_WARP_GRAPH_MODE`` as a mode name (stripped, upper case; "" when unset)."""
+    return os.environ.get(WARP_GRAPH_MODE_VAR, "").strip().upper()
+
+
 def warp_graph_mode():
     """MuJoCo Warp's CUDA-graph mode from ``$WALKERJAX_WARP_GRAPH_MODE`` (a
     ``warp.JaxCallableGraphMode`` name: NONE, JAX, WARP, WARP_STAGED, WARP_STAGED_EX), or None
-    for MJX's default (WARP on CUDA, JAX on the CPU). A diagnostic knob
-    (``benchmarks/warp_gpu_check.py --graph-mode``)."""
-    name = os.environ.get(WARP_GRAPH_MODE_VAR, "").strip().upper()
+    for MJX's default (WARP on CUDA, JAX on the CPU). NONE is what lets several jobs share the
+    worlds on CUDA (``walkerjax.sweep``); also ``benchmarks/warp_gpu_check.py --graph-mode``."""
+    name = warp_graph_mode_name()
     if not name:
         return None
     from mujoco.mjx.warp import types as warp_types
