@@ -10,7 +10,8 @@ one ``walkerjax.sweep`` call (seeds, and for the transfer the learning rate x cl
 each job's final policy is evaluated like the field reports it: ``--eval-episodes`` deterministic
 episodes on fresh terrain, mean +- std of the Gymnasium return and the fraction reaching the
 finish. Writes ``transfer_<phases>.json`` (every job's evaluation), ``curves_<phases>.npz`` and
-``.png`` and a run directory per normal seed (``normal_seed<S>/``, usable as ``init_from``).
+``.png``, a run directory per normal seed (``normal_seed<S>/``, usable as ``init_from``) and one
+per hardcore job (``hardcore_scratch/job<j>/``, ``hardcore_transfer/job<j>/``).
 ``--phases`` runs a subset (``transfer`` reads the ``normal_seed<S>/`` an earlier call wrote);
 ``--set key=value`` changes a field in every phase's recipe, ``--normal-grid key=v1,v2`` adds
 axes to the normal phase, ``--transfer-from`` names the normal runs to warm-start from (each
@@ -22,8 +23,10 @@ hardcore courses before the full one: each stage sets env options (``obstacle_sc
 on the obstacles' heights; ``obstacle_prob``, the chance that a grass stretch ends in an
 obstacle; several joined by commas) for its env steps, every job warm-started from its own job
 of the stage before (a zipped ``(init_from, seed, learning_rate, clip_eps)`` grid axis), then
-``--hardcore-steps`` on Gymnasium's hardcore. Each stage's jobs are saved as run directories
-(``curriculum<k>/job<j>/``) and evaluated on that stage's courses (``--stage-eval-episodes``).
+``--hardcore-steps`` on Gymnasium's hardcore. The curriculum applies to both hardcore phases:
+from scratch it starts from a fresh policy on the first stage's courses. Each stage's jobs are
+saved as run directories (``curriculum<k>/job<j>/``, from scratch ``scratch_curriculum<k>/``)
+and evaluated on that stage's courses (``--stage-eval-episodes``).
 """
 
 from __future__ import annotations
@@ -80,6 +83,31 @@ def phase(name: str, config, grid: dict, eval_episodes: int, log,
     return rows
 
 
+def staged(name: str, prefix: str, config, grid: dict, stages: list, args, log, budget,
+           out: Path) -> list[dict]:
+    """The sweep ``grid`` over ``stages`` [(env options, steps), ...] one after another, the last
+    one named ``name``, the others ``<prefix><k>``; each job is saved as ``out/<stage>/job<j>/``
+    and continues its own job of the stage before, with its own grid values."""
+    rows, steps_before = [], 0
+    keys = ("init_from", *(k for k in grid_axes(grid) if k != "init_from"))
+    for k, (options, steps) in enumerate(stages):
+        final = k == len(stages) - 1
+        cfg = config.replace(total_steps=steps, env_overrides={**config.env_overrides, **options})
+        stage_name = name if final else f"{prefix}{k}"
+        if options:
+            log(f"curriculum stage {k}: {options}")
+        stage = phase(stage_name, cfg, grid,
+                      args.eval_episodes if final else args.stage_eval_episodes, log, budget())
+        for r in stage:
+            r["steps_before"] = steps_before
+        steps_before += max(r["env_steps"][-1] for r in stage)   # a time limit may cut it
+        rows += stage
+        dirs = [str(save_run(r["config"], r["params"], out / stage_name / f"job{j}", r.get("best")))
+                for j, r in enumerate(stage)]
+        grid = {keys: [(d, *(r[key] for key in keys[1:])) for d, r in zip(dirs, stage)]}
+    return rows
+
+
 def _scores(summary: dict) -> str:
     finished = ("" if summary["finish_return"] is None else
                 f", finished episodes {summary['finish_return']:.1f} in "
@@ -111,8 +139,8 @@ def run(args, log=print) -> dict:
     sources = [Path(p) for p in args.transfer_from] or [out / f"normal_seed{s}" for s in args.seeds]
     deadline = None if args.time_limit is None else time.perf_counter() + args.time_limit
     stages = [*args.curriculum, ({}, transfer.total_steps)]     # (env options, steps)
-    left = (("normal" in args.phases) + ("scratch" in args.phases)
-            + ("transfer" in args.phases) * len(stages))   # sweeps still to run
+    left = ("normal" in args.phases) + (("scratch" in args.phases)
+                                        + ("transfer" in args.phases)) * len(stages)  # sweeps to run
 
     def budget():   # a sweep's training time: an equal share of what is left, less its evaluation
         nonlocal left
@@ -128,8 +156,8 @@ def run(args, log=print) -> dict:
             save_run(r["config"], r["params"], out / ("normal_" + "_".join(f"{k}{r[k]}" for k in grid)),
                      r.get("best"))
     if "scratch" in args.phases:
-        rows += phase("hardcore_scratch", scratch, {"seed": args.seeds}, args.eval_episodes, log,
-                      budget())
+        rows += staged("hardcore_scratch", "scratch_curriculum", scratch, {"seed": args.seeds},
+                       stages, args, log, budget, out)
     if "transfer" in args.phases:
         missing = [str(src) for src in sources if not (src / "params").exists()]
         if missing:
@@ -141,25 +169,8 @@ def run(args, log=print) -> dict:
                                [json.loads((src / "config.json").read_text())["seed"]])]
         grid = {("init_from", "seed"): starts, "learning_rate": args.transfer_lrs,
                 "clip_eps": args.transfer_clips}
-        steps_before = 0
-        for k, (options, steps) in enumerate(stages):
-            final = k == len(stages) - 1
-            cfg = transfer.replace(total_steps=steps,
-                                   env_overrides={**transfer.env_overrides, **options})
-            name = "hardcore_transfer" if final else f"curriculum{k}"
-            if options:
-                log(f"curriculum stage {k}: {options}")
-            stage = phase(name, cfg, grid, args.eval_episodes if final else args.stage_eval_episodes,
-                          log, budget())
-            for r in stage:
-                r["steps_before"] = steps_before
-            steps_before += max(r["env_steps"][-1] for r in stage)   # a time limit may cut it
-            rows += stage
-            if not final:      # the next stage continues every job from where this one ended
-                keys = ("init_from", "seed", "learning_rate", "clip_eps")
-                grid = {keys: [(str(save_run(r["config"], r["params"], out / name / f"job{j}")),
-                                r["seed"], r["learning_rate"], r["clip_eps"])
-                               for j, r in enumerate(stage)]}
+        rows += staged("hardcore_transfer", "curriculum", transfer, grid, stages, args, log,
+                       budget, out)
     tag = "_".join(p for p in PHASES if p in args.phases)
     report = [{k: v for k, v in r.items() if k not in ("config", "params", "best", "env_steps",
                                                         "episode_return")} for r in rows]
@@ -184,6 +195,8 @@ def _plot(rows: list[dict], path: Path) -> None:
         c, label = styles.get(r["phase"], ("tab:green", "hardcore by transfer"))
         if r["phase"].startswith("curriculum"):   # its stages one after another on the step axis
             c, label = "tab:olive", "transfer curriculum (easier courses)"
+        elif r["phase"].startswith("scratch_curriculum"):
+            c, label = "tab:orange", "scratch curriculum (easier courses)"
         steps = np.asarray(r["env_steps"]) + r.get("steps_before", 0)
         ax.plot(steps / 1e6, r["episode_return"], color=c, alpha=0.7, label=label)
     handles, labels = ax.get_legend_handles_labels()
@@ -231,9 +244,9 @@ def main():
     p.add_argument("--transfer-clips", type=float, nargs="+", default=[0.3, 0.4])
     p.add_argument("--eval-episodes", type=int, default=100)
     p.add_argument("--curriculum", nargs="+", default=[], metavar="OPTION=V:STEPS", type=_stage,
-                   help="transfer stages before the full hardcore: env options (obstacle_scale, "
-                        "obstacle_prob; comma-joined) for STEPS env steps each, every job "
-                        "continuing its own job of the stage before")
+                   help="stages before the full hardcore, for the scratch and the transfer "
+                        "phase: env options (obstacle_scale, obstacle_prob; comma-joined) for "
+                        "STEPS env steps each, every job continuing its own job of the stage before")
     p.add_argument("--stage-eval-episodes", type=int, default=20,
                    help="episodes evaluating each curriculum stage's jobs on its own courses")
     p.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",

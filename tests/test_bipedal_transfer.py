@@ -38,3 +38,38 @@ def test_hardcore_warm_starts_from_a_normal_sweep_job(tmp_path):
     # the normalisers continue from the normal run's statistics
     assert float(run.params["obs_stats"].count) > float(loaded["obs_stats"].count)
     assert float(run.params["reward_stats"].count) > float(loaded["reward_stats"].count)
+
+
+def test_scratch_curriculum_chains_its_stages(tmp_path):
+    """examples/bipedal_transfer.py --phases scratch --curriculum: a fresh policy on the first
+    stage's easier courses, then each job continues its own stage-0 job on Gymnasium's hardcore."""
+    import argparse
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "bipedal_transfer.py"
+    spec = importlib.util.spec_from_file_location("bipedal_transfer", path)
+    transfer = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(transfer)
+    shape = {k: v for k, v in SMALL.items() if k not in ("checkpoint",)}
+    args = argparse.Namespace(
+        out=str(tmp_path), seeds=[0, 1], num_envs=None, rollout_length=None, segments=None,
+        normal_steps=None, hardcore_steps=128, transfer_lrs=[1e-4], transfer_clips=[0.3],
+        eval_episodes=1, curriculum=[transfer._stage("obstacle_prob=0.1:128")],
+        stage_eval_episodes=1, time_limit=None, eval_reserve=0.0, phases=["scratch"],
+        normal_grid={}, transfer_from=[],
+        overrides=[f"{k}={list(v) if isinstance(v, tuple) else v}" for k, v in shape.items()])
+    logs = []
+    rows = transfer.run(args, log=logs.append)["rows"]
+    assert [r["phase"] for r in rows] == ["scratch_curriculum0"] * 2 + ["hardcore_scratch"] * 2
+    assert [r["seed"] for r in rows] == [0, 1, 0, 1]
+    for seed in (0, 1):     # the final stage of seed s starts from stage 0's job of seed s
+        start = wj.load_config(Path(rows[2 + seed]["init_from"]) / "config.json")
+        assert start.seed == seed and start.init_from is None
+        assert start.env_overrides["obstacle_prob"] == 0.1
+        assert rows[2 + seed]["steps_before"] == 128   # its curve continues stage 0's
+    assert "curriculum stage 0: {'obstacle_prob': 0.1}" in logs
+    final = wj.load_config(tmp_path / "hardcore_scratch" / "job1" / "config.json")
+    assert final.seed == 1 and "obstacle_prob" not in final.env_overrides   # Gymnasium's courses
+    assert final.init_from == rows[3]["init_from"]
+    assert (tmp_path / "curves_scratch.png").exists()
