@@ -4,6 +4,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from walkerjax import TrainConfig
 from walkerjax.algos.bc import bc_loss, r2_per_dim
 
 RNG = np.random.default_rng(0)
@@ -46,3 +47,67 @@ def test_r2_per_dim():
     # Leading dims are flattened into samples.
     r2_3d = r2_per_dim(jnp.asarray(pred.reshape(8, 8, 3)), jnp.asarray(TARGET.reshape(8, 8, 3)))
     np.testing.assert_allclose(r2_3d, r2, rtol=1e-5)
+
+
+# --- DAgger (bc_dagger_rounds) -------------------------------------------------------------------
+DAGGER = dict(env="passive_walker", backend="mujoco", num_envs=4, episode_seconds=0.5,
+              env_overrides={"ctrl_hz": 50}, policy_hidden=(16, 16), value_hidden=(16, 16),
+              bc_steps=100, bc_epochs=2, bc_batch_size=16, checkpoint=False)
+
+
+def test_a_driver_moves_the_envs_and_the_expert_labels_what_it_visits():
+    """collect_expert(driver=...): the states are the driver's (zero torque here), the actions
+    the expert's at those states, as a step-by-step loop of the env itself gives them."""
+    import jax
+
+    from walkerjax.rollout import collect_expert
+    from walkerjax.training import Program
+    from walkerjax.envs.wrappers import step_batch
+
+    program = Program(TrainConfig(**DAGGER))
+    env, key = program.env, jax.random.PRNGKey(3)
+    zero = lambda obs: jnp.zeros((obs.shape[0], env.action_size))   # noqa: E731
+    obs, act = collect_expert(program, key, 100, driver=zero)
+    expert_obs, _ = collect_expert(program, key, 100)
+
+    n_envs = 100 // env.episode_length         # 4 envs x 25 steps: whole 0.5 s episodes
+    state = jax.vmap(env.reset)(jax.random.split(jax.random.split(key)[0], n_envs))
+    ref_obs, ref_act = [], []
+    for _ in range(-(-100 // n_envs)):
+        ref_obs.append(np.asarray(state.obs))
+        ref_act.append(np.asarray(jax.vmap(env.unwrapped.expert_action)(state)))
+        state = step_batch(env, state, jnp.zeros((n_envs, env.action_size)))
+    np.testing.assert_allclose(obs, np.concatenate(ref_obs)[:100], rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(act, np.concatenate(ref_act)[:100], rtol=1e-5, atol=1e-6)
+    assert np.max(np.abs(np.asarray(obs) - np.asarray(expert_obs))) > 1e-2   # it drove elsewhere
+
+
+def test_dagger_rounds_refit_on_data_the_clone_drove_to(monkeypatch):
+    """Each round collects bc_steps more with the current clone driving (its deterministic
+    action on normalised observations) and fits bc_epochs more on all the data so far."""
+    import equinox as eqx
+    import jax
+
+    from walkerjax import normalization, rollout
+    from walkerjax.algos import bc
+    from walkerjax.training import Program
+
+    program = Program(TrainConfig(**DAGGER, bc_dagger_rounds=2))
+    real, calls = rollout.collect_expert, []
+
+    def recording(program, key, n, driver=None):
+        obs, act = real(program, key, n, driver)
+        calls.append((driver, obs))
+        return obs, act
+
+    monkeypatch.setattr(rollout, "collect_expert", recording)
+    policy = eqx.filter(program._make_networks(jax.random.PRNGKey(0))[0], eqx.is_array)
+    params, stats, metrics = bc.behaviour_cloning(program, jax.random.PRNGKey(1), policy,
+                                                  program.config.hparams())
+    assert calls[0][0] is None and all(d is not None for d, _ in calls[1:]) and len(calls) == 3
+    assert metrics["bc_train_loss"].shape == metrics["bc_test_loss"].shape == (3 * 2,)
+    # the last round's driver is the clone after the second fit: not the final params
+    obs = calls[2][1]
+    clone = jax.vmap(program.policy(params))(normalization.normalize(stats, obs))
+    assert not np.allclose(calls[2][0](obs), clone)
+    assert np.all(np.isfinite(np.asarray(metrics["bc_test_r2"])))

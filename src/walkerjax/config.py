@@ -95,6 +95,7 @@ def _rule(kind: str, ok: Callable[[Any], bool], allowed: str) -> Rule:
 
 
 _POSITIVE_INT = _rule("int", lambda v: _is_int(v) and v >= 1, "must be a positive integer")
+_COUNT = _rule("int", lambda v: _is_int(v) and v >= 0, "must be a non-negative integer")
 _BOOL = _rule("bool", lambda v: isinstance(v, bool), "must be a boolean: true or false")
 _SCHEDULE = _choice(SCHEDULES)
 _WIDTHS = _rule("widths", lambda v: v is None or (isinstance(v, (tuple, list)) and bool(v) and all(
@@ -190,6 +191,7 @@ class TrainConfig:
     bc_epochs: int = static(20, _POSITIVE_INT)
     bc_batch_size: int = static(256, _POSITIVE_INT)
     bc_holdout: float = static(0.1, _number(0, 1, open_low=True, open_high=True))   # fraction held out for R^2
+    bc_dagger_rounds: int = static(0, _COUNT)             # DAgger after the first fit: the clone drives, the expert labels, refit on all
     # --- warm start ----------------------------------------------------------------------------------
     init_from: str | None = static(None, _rule(           # a train() run directory: policy, value, normalisers
         "other", lambda v: v is None or (isinstance(v, str) and bool(v)),

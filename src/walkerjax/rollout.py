@@ -88,8 +88,10 @@ def episode_stats(previous: dict, traj: Transition) -> dict:
     return out
 
 
-def collect_expert(program, key, num_steps: int):
-    """(obs, expert_action) pairs from the FSM expert driving auto-reset envs.
+def collect_expert(program, key, num_steps: int, driver=None):
+    """(obs, expert_action) pairs from auto-reset envs driven by the FSM expert, or by
+    ``driver(obs batch) -> action batch`` (DAgger: the expert labels the states another
+    controller visits).
 
     Envs run whole episodes (as many envs as ``num_steps`` fills, at most ``num_envs``), so the
     data covers the steady gait and not only the first moments after reset."""
@@ -102,7 +104,7 @@ def collect_expert(program, key, num_steps: int):
 
     def body(s, _):
         a = expert(s)
-        return step_batch(env, s, a), (s.obs, a)
+        return step_batch(env, s, a if driver is None else driver(s.obs)), (s.obs, a)
 
     _, (obs, act) = jax.lax.scan(body, state, None, length=length)
     obs = obs.reshape(-1, obs.shape[-1])[:num_steps]

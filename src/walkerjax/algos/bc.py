@@ -47,9 +47,13 @@ def behaviour_cloning(program, key, policy_params, hp):
     """Fits the policy's deterministic action to FSM labels; returns (params, obs_stats, metrics).
 
     ``bc_steps`` expert transitions (:func:`walkerjax.rollout.collect_expert`), ``bc_holdout`` of
-    them held out; ``bc_epochs`` of Adam minibatch steps on :func:`bc_loss`. ``obs_stats`` are
-    those of the training part (fresh ones without ``normalize_obs``); the metrics are the loss
-    per epoch on both parts and the held-out :func:`r2_per_dim`."""
+    them held out; ``bc_epochs`` of Adam minibatch steps on :func:`bc_loss`. Then
+    ``bc_dagger_rounds`` of DAgger (Ross et al., 2011): the clone drives the envs for another
+    ``bc_steps``, the expert labels the states it visits (where a clone drifts off the expert's
+    states, which the expert's own data never shows), and ``bc_epochs`` more on all the data so
+    far. ``obs_stats`` are those of the first expert data (fresh ones without ``normalize_obs``);
+    the metrics are the loss per epoch (over all rounds) on the training data so far and on the
+    held-out expert data, and the final held-out :func:`r2_per_dim`."""
     c = program.config
     k_data, k_perm, k_train = jax.random.split(key, 3)
     obs, act = rollout.collect_expert(program, k_data, c.bc_steps)
@@ -58,7 +62,6 @@ def behaviour_cloning(program, key, policy_params, hp):
     n_test = max(1, int(round(c.bc_holdout * obs.shape[0])))
     n_train = obs.shape[0] - n_test
     batch = min(c.bc_batch_size, n_train)
-    n_batches = n_train // batch
     stats = normalization.update(normalization.init(obs.shape[-1]), obs[n_test:]) \
         if c.normalize_obs else normalization.init(obs.shape[-1])
     x_test, y_test = normalization.normalize(stats, obs[:n_test]), act[:n_test]
@@ -72,13 +75,25 @@ def behaviour_cloning(program, key, policy_params, hp):
         loss = bc_loss(predict(params, xy[0]), xy[1], c.bc_loss)
         return loss, loss
 
-    def epoch(carry, k):
-        params, opt_state, losses, _ = sgd_epoch(*carry, tx, loss_fn, (x_train, y_train), k,
-                                                 n_batches)
-        return (params, opt_state), (jnp.mean(losses), loss_fn(params, (x_test, y_test), k)[0])
+    def fit(params, opt_state, data, key):
+        def epoch(carry, k):
+            params, opt_state, losses, _ = sgd_epoch(*carry, tx, loss_fn, data, k,
+                                                     data[0].shape[0] // batch)
+            return (params, opt_state), (jnp.mean(losses), loss_fn(params, (x_test, y_test), k)[0])
+        return jax.lax.scan(epoch, (params, opt_state), jax.random.split(key, c.bc_epochs))
 
-    (params, _), (train_loss, test_loss) = jax.lax.scan(
-        epoch, (policy_params, tx.init(policy_params)), jax.random.split(k_train, c.bc_epochs))
+    (params, opt_state), losses = fit(policy_params, tx.init(policy_params), (x_train, y_train),
+                                      k_train)
+    curves = [losses]
+    for r in range(c.bc_dagger_rounds):          # the data grows each round: unrolled
+        k_data, k_fit = jax.random.split(jax.random.fold_in(key, r + 1))
+        clone = lambda o, params=params: predict(params, normalization.normalize(stats, o))
+        o, a = rollout.collect_expert(program, k_data, c.bc_steps, driver=clone)
+        x_train = jnp.concatenate([x_train, normalization.normalize(stats, o)])
+        y_train = jnp.concatenate([y_train, a])
+        (params, opt_state), losses = fit(params, opt_state, (x_train, y_train), k_fit)
+        curves.append(losses)
+    train_loss, test_loss = (jnp.concatenate(parts) for parts in zip(*curves))
     metrics = {"bc_train_loss": train_loss, "bc_test_loss": test_loss,
                "bc_test_r2": r2_per_dim(predict(params, x_test), y_test)}
     return params, stats, metrics
