@@ -252,6 +252,23 @@ def test_sweep_eval_episodes_ranks_by_held_out_evaluation_and_keeps_the_best_run
         np.testing.assert_allclose(float(best[col]), alone[key], rtol=1e-4, atol=1e-4)
 
 
+def test_bc_sweep_with_eval_episodes_ranks_the_clones_by_walking(tmp_path, capsys):
+    """algo=bc with --eval-episodes: every clone is evaluated like a policy, the table names the
+    one with the best held-out return (not the best R^2) and its R^2, and best_job/ is that clone."""
+    out = tmp_path / "bc"
+    assert main(["sweep", "passive_walker", "--set", *SET, "algo=bc", "--grid", "seed=0,1",
+                 "--eval-episodes", "2", "--out", str(out)]) == 0
+    table = capsys.readouterr().out
+    with open(out / "sweep.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert all(float(r["eval_distance"]) > 0 and r["bc_test_r2"] for r in rows)
+    best = max(rows, key=lambda r: float(r["eval_return"]))
+    assert f"seed={best['seed']}" in next(ln for ln in table.splitlines() if "best job" in ln)
+    assert f"{float(best['bc_test_r2']):.3f}" in next(ln for ln in table.splitlines()
+                                                      if "its BC test R^2" in ln)
+    assert json.loads((out / "best_job" / "config.json").read_text())["algo"] == "bc"
+
+
 def test_sweep_with_best_on_eval_ranks_and_keeps_each_jobs_best_policy(tmp_path, capsys):
     """eval_every in a sweep: the held-out columns of each job's best params (eval_best_*), the
     ranking by them, and a best_job/ whose best_params/ `walkerjax eval --best` scores the same."""

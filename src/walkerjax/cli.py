@@ -450,9 +450,7 @@ def cmd_sweep(args) -> int:
     log(f"sweep of {n_jobs} jobs on {cfg.env}; out {cfg.out_dir}")
     if cfg.logger != "none":
         log(f"logger={cfg.logger} is for train runs; the sweep writes sweep.csv and sweep.json")
-    evaluate = args.eval_episodes > 0 and cfg.algo != "bc"
-    if args.eval_episodes and not evaluate:
-        log("--eval-episodes is for PPO/TRPO sweeps; a BC sweep reports held-out R^2")
+    evaluate = args.eval_episodes > 0     # a BC sweep too: a clone's R^2 does not say it walks
     res = sweep(cfg.replace(out_dir=None, logger="none"), grid, devices=devices,
                 chunk_size=args.chunk_size, out_dir=cfg.out_dir, time_limit_s=args.time_limit,
                 keep_params=evaluate)
@@ -467,11 +465,13 @@ def cmd_sweep(args) -> int:
         save_run(res.configs[j], res.params[j], Path(cfg.out_dir) / "best_job",
                  (res.best_params[j], res.evals[j]) if res.best_params else None)
     if cfg.algo == "bc":   # no env steps
-        score = [("best BC test R^2", f"{best[metric]:.3f}" if best else "nan"),
+        score = [("its BC test R^2" if evaluate else "best BC test R^2",
+                  f"{best['bc_test_r2']:.3f}" if best else "nan"),
                  ("its BC test loss", f"{best['final_bc_test_loss']:.4g}" if best else "nan")]
     else:
-        score = [("env steps/s (all jobs)", f"{res.steps_per_second:,.0f}"),
-                 (f"best {metric.replace('_', ' ')}", f"{best[metric]:.3f}" if best else "nan")]
+        score = [("env steps/s (all jobs)", f"{res.steps_per_second:,.0f}")]
+    if metric != "bc_test_r2":
+        score.append((f"best {metric.replace('_', ' ')}", f"{best[metric]:.3f}" if best else "nan"))
         if evaluate and best:
             pre = metric[:-len("return")]     # eval_ or eval_best_
             score += [(f"its {pre.replace('_', ' ')}distance [m]",
