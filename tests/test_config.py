@@ -76,6 +76,8 @@ def test_defaults_validate():
      "normalize_obs=True"),
     (dict(freeze_obs_stats=True), "freeze_obs_stats", "True", "bc_init=True or init_from"),
     (dict(stagger_episodes=True), "stagger_episodes", "True", "'clock', 'expert'"),
+    (dict(bc_dagger_rounds=-1, bc_init=True), "bc_dagger_rounds", "-1", "non-negative integer"),
+    (dict(bc_dagger_rounds=2), "bc_dagger_rounds", "2", "bc_init=True"),
 ])
 def test_invalid_values_name_field_value_and_allowed(changes, field, value_text, allowed):
     cfg = TrainConfig(**changes)

@@ -320,6 +320,9 @@ class TrainConfig:
         if self.freeze_obs_stats and not (self.bc_init or self.init_from is not None):
             bad("freeze_obs_stats", "would keep empty statistics (mean 0, variance 1): it is for "
                                     "a policy that starts trained, with bc_init=True or init_from")
+        if self.bc_dagger_rounds and not (self.bc_init or self.algo == "bc"):
+            bad("bc_dagger_rounds", "refines a behaviour-cloned policy: it needs bc_init=True "
+                                    "(or algo='bc'), or leave bc_dagger_rounds=0")
         if self.obs_stats_count != float("inf") and not (
                 self.updates_obs_stats and (self.bc_init or self.init_from is not None)):
             bad("obs_stats_count", "caps the sample count of observation statistics a run starts "
