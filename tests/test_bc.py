@@ -92,7 +92,7 @@ def test_dagger_rounds_refit_on_data_the_clone_drove_to(monkeypatch):
     from walkerjax.algos import bc
     from walkerjax.training import Program
 
-    program = Program(TrainConfig(**DAGGER, bc_dagger_rounds=2))
+    program = Program(TrainConfig(**DAGGER, bc_init=True, bc_dagger_rounds=2))
     real, calls = rollout.collect_expert, []
 
     def recording(program, key, n, driver=None):
