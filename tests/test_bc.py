@@ -1,11 +1,17 @@
-"""Tests for walkerjax.algos.bc losses and R^2 against numpy references."""
+"""Tests for walkerjax.algos.bc: losses and R^2 against numpy references, and DAgger's data
+collection and rounds."""
 
+import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from walkerjax import TrainConfig
+from walkerjax import TrainConfig, normalization, rollout
+from walkerjax.algos import bc
 from walkerjax.algos.bc import bc_loss, r2_per_dim
+from walkerjax.envs.wrappers import step_batch
+from walkerjax.training import Program
 
 RNG = np.random.default_rng(0)
 TARGET = RNG.normal(size=(64, 3))
@@ -58,17 +64,11 @@ DAGGER = dict(env="passive_walker", backend="mujoco", num_envs=4, episode_second
 def test_a_driver_moves_the_envs_and_the_expert_labels_what_it_visits():
     """collect_expert(driver=...): the states are the driver's (zero torque here), the actions
     the expert's at those states, as a step-by-step loop of the env itself gives them."""
-    import jax
-
-    from walkerjax.rollout import collect_expert
-    from walkerjax.training import Program
-    from walkerjax.envs.wrappers import step_batch
-
     program = Program(TrainConfig(**DAGGER))
     env, key = program.env, jax.random.PRNGKey(3)
     zero = lambda obs: jnp.zeros((obs.shape[0], env.action_size))   # noqa: E731
-    obs, act = collect_expert(program, key, 100, driver=zero)
-    expert_obs, _ = collect_expert(program, key, 100)
+    obs, act = rollout.collect_expert(program, key, 100, driver=zero)
+    expert_obs, _ = rollout.collect_expert(program, key, 100)
 
     n_envs = 100 // env.episode_length         # 4 envs x 25 steps: whole 0.5 s episodes
     state = jax.vmap(env.reset)(jax.random.split(jax.random.split(key)[0], n_envs))
@@ -85,13 +85,6 @@ def test_a_driver_moves_the_envs_and_the_expert_labels_what_it_visits():
 def test_dagger_rounds_refit_on_data_the_clone_drove_to(monkeypatch):
     """Each round collects bc_steps more with the current clone driving (its deterministic
     action on normalised observations) and fits bc_epochs more on all the data so far."""
-    import equinox as eqx
-    import jax
-
-    from walkerjax import normalization, rollout
-    from walkerjax.algos import bc
-    from walkerjax.training import Program
-
     program = Program(TrainConfig(**DAGGER, bc_init=True, bc_dagger_rounds=2))
     real, calls = rollout.collect_expert, []
 

@@ -7,6 +7,10 @@ set): the test takes about half the time it takes on MJX (most of it compiling),
 start under test (the policy and the normaliser statistics carried over) is the same on every
 physics backend."""
 
+import argparse
+import importlib.util
+from pathlib import Path
+
 import jax
 import numpy as np
 
@@ -43,10 +47,6 @@ def test_hardcore_warm_starts_from_a_normal_sweep_job(tmp_path):
 def test_scratch_curriculum_chains_its_stages(tmp_path):
     """examples/bipedal_transfer.py --phases scratch --curriculum: a fresh policy on the first
     stage's easier courses, then each job continues its own stage-0 job on Gymnasium's hardcore."""
-    import argparse
-    import importlib.util
-    from pathlib import Path
-
     path = Path(__file__).resolve().parents[1] / "examples" / "bipedal_transfer.py"
     spec = importlib.util.spec_from_file_location("bipedal_transfer", path)
     transfer = importlib.util.module_from_spec(spec)
