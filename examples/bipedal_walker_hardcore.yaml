@@ -5,8 +5,8 @@
 # GPU shape as written (the normal recipe's: 512 envs x 32 steps, 10 epochs x 64 minibatches);
 # on a CPU use e.g. --set num_envs=32 rollout_length=256 minibatches=32.
 # Easier courses for a curriculum: env.obstacle_prob (fewer obstacles) and env.obstacle_scale
-# (lower ones); examples/bipedal_transfer.py --curriculum chains such stages (README: "What the
-# transferred policies do on hardcore courses"). env.spawn=course starts training episodes
+# (lower ones); examples/bipedal_transfer.py --curriculum chains such stages (docs/results/bipedal_walker.md:
+# "What the transferred policies do on hardcore courses"). env.spawn=course starts training episodes
 # anywhere on open ground of the course (evaluations still start on the pad).
 env: bipedal_walker_hardcore
 init_from: runs/bw_normal

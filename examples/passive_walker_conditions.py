@@ -19,8 +19,8 @@ Train a policy under randomisation with the main job's recipe plus per-episode c
         --set backend=jax env.ramp_jitter=0.04 env.friction_jitter=0.5 env.torso_mass_jitter=0.3 \\
               env.push_speed=0.3 env.push_interval=2.0 env.reset_noise=0.04
 
-and with the imitation term decaying to 0 at half of training (the README's ``dr_decay``, the
-most robust): the same plus ``total_steps=1000000 beta_decay=0.5 learning_rate=1e-4
+and with the imitation term decaying to 0 at half of training (``dr_decay`` in
+``docs/results/passive_walker_go1.md``, the most robust): the same plus ``total_steps=1000000 beta_decay=0.5 learning_rate=1e-4
 eval_episodes=32``. The nominal policies are the main job (``--config examples/quickstart.yaml
 --seed N``).
 

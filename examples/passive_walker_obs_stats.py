@@ -10,7 +10,8 @@ physics, tiny networks, 64 envs x 32 steps, each final policy evaluated determin
             steps, the statistics updated (the default) or frozen (``freeze_obs_stats=True``),
             evaluated from reset seed 123;
 ``finetune`` BC-seeded PPO for ``--steps`` per seed (seeds vmapped), frozen vs updated; ``--set``
-            changes the recipe (default: the README's, learning rate 1e-4, gamma 0.999, sigma 0.1);
+            changes the recipe (default: that of docs/results/passive_walker_go1.md, learning rate
+            1e-4, gamma 0.999, sigma 0.1);
             seed s evaluated from reset seed 10,000 + s.
 
     python examples/passive_walker_obs_stats.py drift
