@@ -31,10 +31,12 @@ def test_hardcore_warm_starts_from_a_normal_sweep_job(tmp_path):
         for a, b in zip(jax.tree.leaves(loaded[k]), jax.tree.leaves(result.params[0][k])):
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
+    # (with a per-env terrain curriculum: all envs start on level 0, its mean a training metric)
     warm = wj.TrainConfig(env="bipedal_walker_hardcore", init_from=str(src), learning_rate=1e-4,
-                          clip_eps=0.3, **SMALL)
+                          clip_eps=0.3, env_overrides={"terrain_levels": 4}, **SMALL)
     run = wj.train(warm, progress=False)
     assert run.metrics["clip_eps"][0] == np.float32(0.3)
+    assert run.metrics["terrain_level"].tolist() == [0.0]     # no episode ended in 16 steps
     # one update from the normal policy, not from a fresh initialisation
     moved = [float(np.max(np.abs(np.asarray(a) - np.asarray(b)))) for a, b in
              zip(jax.tree.leaves(run.params["policy"]), jax.tree.leaves(loaded["policy"]))]

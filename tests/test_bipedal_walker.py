@@ -367,6 +367,59 @@ def test_spawn_is_a_training_start_option():
     assert program.eval_overrides == {"obstacle_prob": 0.2, "backend": "jax"}   # evaluations not
 
 
+def test_terrain_levels_grade_each_envs_next_course():
+    """terrain_levels=N: every env starts on a level-0 course (no obstacles: the obstacle_prob=0
+    course of its key); an episode that covered at least half the way from its start to the
+    finish moves the next course a level up, less than a quarter a level down (clipped to
+    0..N-1), and a level-k course is the obstacle_prob=k/(N-1) course of its key."""
+    from walkerjax.envs import evaluation_options
+    from walkerjax.envs.wrappers import reset_after
+    n, key = 5, jax.random.PRNGKey(4)
+    env = wj.make_env("bipedal_walker_hardcore", auto_reset=False, terrain_levels=n)
+    def course(s):
+        return jax.tree.map(np.asarray, s.info["terrain"])
+    def same(a, b):
+        for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
+            np.testing.assert_array_equal(x, y)
+    s = env.reset(key)
+    assert int(s.info["terrain_level"]) == 0 and float(s.info["level_x0"]) == float(s.metrics["x_position"])
+    flat = wj.make_env("bipedal_walker_hardcore", auto_reset=False, obstacle_prob=0.0)
+    same(course(s), course(flat.reset(key)))
+    x0 = float(s.info["level_x0"])
+    def after(level, covered):
+        prev = s.replace(metrics=dict(s.metrics, x_position=jnp.float32(x0 + covered * (bw.FINISH_X - x0))),
+                         info=dict(s.info, terrain_level=jnp.int32(level)))
+        return jax.jit(lambda k, p: reset_after(env, k, p))(key, prev)
+    for level, covered, new in [(2, 0.6, 3), (2, 0.3, 2), (2, 0.1, 1), (4, 1.0, 4), (0, 0.0, 0)]:
+        assert int(after(level, covered).info["terrain_level"]) == new, (level, covered)
+    for level, p in [(2, 0.5), (4, 1.0)]:       # the top level is Gymnasium's hardcore course
+        graded = wj.make_env("bipedal_walker_hardcore", auto_reset=False, obstacle_prob=p)
+        same(course(after(level - 1, 0.6)), course(graded.reset(key)))
+    # through the auto-reset wrappers: a level-1 env that falls at once starts its next episode
+    # on a level-0 course, with the episode wrappers' fresh counters
+    auto = wj.make_env("bipedal_walker_hardcore", terrain_levels=n)
+    a = auto.reset(key)
+    a = a.replace(info=dict(a.info, terrain_level=jnp.int32(1)))
+    step = jax.jit(lambda st: auto.step(st, jnp.zeros(4)))
+    for t in range(200):
+        a = step(a)
+        if float(a.info["completed"]["length"]) > 0:
+            break
+    assert float(a.info["completed"]["length"]) == t + 1 < 200      # the zero-action walker fell
+    assert int(a.info["terrain_level"]) == 0 and int(a.info["steps"]) == 0
+    assert int(a.info["terrain"].box_count) == 0
+    # a training option: evaluations run Gymnasium's courses; off, no env has the capability
+    assert evaluation_options("bipedal_walker_hardcore", {"terrain_levels": n}) == {}
+    plain = wj.make_env("bipedal_walker_hardcore", auto_reset=False)
+    assert plain.unwrapped.reset_after is None and "terrain_level" not in plain.reset(key).info
+    for bad, text in [(1, "must be 0 .off. or an integer in 2..100"),
+                      (True, "must be 0 .off. or an integer in 2..100")]:
+        with pytest.raises(ValueError, match=text):
+            wj.make_env("bipedal_walker_hardcore", terrain_levels=bad)
+    with pytest.raises(ValueError, match="use it with bipedal_walker_hardcore"):
+        wj.make_env("bipedal_walker", terrain_levels=3)
+
+
 def test_bad_input_is_refused_clearly(env):
     state = env.reset(jax.random.PRNGKey(0))
     with pytest.raises(ValueError, match=r"shape \(4,\)"):

@@ -244,10 +244,11 @@ def test_moving_mean_matches_a_loop_and_skips_nan():
 
 def test_progress_eta_after_a_resume_uses_this_processes_rate(monkeypatch):
     """Resumed at 600 of 1000 steps, 100 more in 10 s: 300 steps left at 10 steps/s is 30 s
-    (counting the 600 earlier steps as done in those 10 s would say 5 s)."""
+    (counting the 600 earlier steps as done in those 10 s would say 5 s). A terrain
+    curriculum's mean level, when given, ends the line."""
     import io
     from walkerjax import reporting
-    clock = iter([0.0, 10.0])
+    clock = iter([0.0, 10.0, 20.0])
     monkeypatch.setattr(reporting.time, "perf_counter", lambda: next(clock))
     out = io.StringIO()
     p = reporting.ProgressPrinter(1000, stream=out, start_steps=600)
@@ -255,3 +256,6 @@ def test_progress_eta_after_a_resume_uses_this_processes_rate(monkeypatch):
               "steps_per_second": 10.0, "job_returns": [1.0, -2.5]})
     line = out.getvalue()
     assert "ETA     30 s" in line and "700/1,000" in line and line.rstrip().endswith("by job: 1.0 -2.5")
+    p.update({"env_steps": 800, "episode_return": 1.0, "episode_distance": 2.0,
+              "steps_per_second": 10.0, "terrain_level": 2.25})     # a terrain curriculum's level
+    assert out.getvalue().splitlines()[-1].endswith("level 2.25")

@@ -522,6 +522,8 @@ def _progress(m: dict, max_jobs: int = 16) -> dict:
         warnings.simplefilter("ignore", RuntimeWarning)
         info = {"episode_return": float(np.nanmean(m["episode_return"][:, -1])),
                 "episode_distance": float(np.nanmean(m["episode_distance"][:, -1]))}
+        if "terrain_level" in m:
+            info["terrain_level"] = float(np.mean(m["terrain_level"][:, -1]))
         if m["episode_return"].shape[0] <= max_jobs:
             info["job_returns"] = np.nanmean(m["episode_return"], axis=1).tolist()
     return info

@@ -69,6 +69,10 @@ class Env:
     foot_contact: Callable[[Any], jax.Array] | None = None
     foot_contact_height: float | None = None
     state_foot_contact: Callable[[State], jax.Array] | None = None
+    # (key, the State its last episode ended in) -> the next episode's first State, for an env
+    # whose episodes depend on the ones before (a per-env terrain curriculum); the auto-reset
+    # wrapper uses it in place of reset (wrappers.reset_after).
+    reset_after: Callable[[jax.Array, State], State] | None = None
     # True where reset costs about as much as a step: the auto-reset wrapper then builds fresh
     # episodes only at steps where one ended (AutoResetWrapper.step_batch), at some compile time.
     costly_reset: bool = False
@@ -109,6 +113,8 @@ CAPABILITIES = {
     "foot_contact_height": "a number: foot height [m] below which a foot touches the ground "
                            "(contacts from foot_heights when there is no foot_contact)",
     "state_foot_contact": "a method State -> (F,) contact (from the whole State, e.g. the obs)",
+    "reset_after": "a method (key, State) -> State: the first state of the episode after the one "
+                   "that ended in State (a curriculum that follows each env's episodes)",
 }
 
 

@@ -87,7 +87,7 @@ class Terrain(NamedTuple):
 
 # ----------------------------------------------------------------------------------------- generate
 
-def generate(key: jax.Array, hardcore: bool, obstacle_prob: float = 1.0,
+def generate(key: jax.Array, hardcore: bool, obstacle_prob: float | jax.Array = 1.0,
              obstacle_scale: float = 1.0) -> Terrain:
     """A random course with the distribution of Gymnasium's ``_generate_terrain(hardcore)``.
 
@@ -96,10 +96,11 @@ def generate(key: jax.Array, hardcore: bool, obstacle_prob: float = 1.0,
     bool (bind it with ``functools.partial`` before ``jit``/``vmap``). The random stream is JAX's,
     so a seed gives a different course than numpy's; the distribution is the same.
 
-    ``obstacle_prob`` (hardcore only, static) thins the obstacles for a curriculum: where
-    Gymnasium always follows a grass stretch by an obstacle, here it does so with this
-    probability and otherwise by more grass, as on a normal course. 1.0 is Gymnasium's hardcore
-    (the same course for a key as without the option), 0.0 the normal course of that key.
+    ``obstacle_prob`` (hardcore only; a number, or a traced scalar such as a per-env curriculum
+    level's) thins the obstacles for a curriculum: where Gymnasium always follows a grass
+    stretch by an obstacle, here it does so with this probability and otherwise by more grass,
+    as on a normal course. 1.0 is Gymnasium's hardcore (the same course for a key as without
+    the option), 0.0 the normal course of that key.
     ``obstacle_scale`` (static) scales the obstacles' heights: stumps, stair rises and pit depths
     (widths, slab thickness and where obstacles lie stay as they are), 1.0 being Gymnasium's.
 
@@ -109,7 +110,7 @@ def generate(key: jax.Array, hardcore: bool, obstacle_prob: float = 1.0,
     it stays below the treads. Boxes of an obstacle starting near the end may reach past x[-1].
     """
     hardcore = bool(hardcore)
-    obstacle_prob, k_h = float(obstacle_prob), float(obstacle_scale)
+    k_h = float(obstacle_scale)
     idx = jnp.arange(TERRAIN_LENGTH, dtype=jnp.int32)
 
     # Every draw any branch could make at each grid step, made up front (scanned over); a branch

@@ -41,7 +41,12 @@ starts each episode at a random grid point of the course with open ground under 
 instead of on the start pad, so a learner meets every obstacle of its courses, not only the first.
 ``fall_reward`` (training only: evaluations score a fall -100, as Gymnasium does) replaces the
 -100 of a fall, so a learner need not trade walking against a penalty that dwarfs the 300 a whole
-course earns.
+course earns. ``terrain_levels=N`` (hardcore, training only: evaluations run Gymnasium's courses)
+is a per-env curriculum, as legged_gym's terrain levels: each env's courses have level ``k`` of
+``0..N-1`` (``info["terrain_level"]``), its obstacle chance ``obstacle_prob * k / (N - 1)``;
+every env starts at level 0 (no obstacles), and each finished episode moves its env's next course
+a level up when it covered at least ``LEVEL_UP`` of the way from its start to the finish, a level
+down when it covered less than ``LEVEL_DOWN`` (the auto-reset wrapper's ``reset_after``).
 
 Reset: Gymnasium places the legs with violated hip joints and lets the first Box2D step resolve
 them. Here the walker starts from that resolved pose (the joint angles Box2D reaches after its
@@ -101,6 +106,10 @@ SPAWNS = ("start", "course")
 # -0.21 / +0.55 m at reset; a pit's floor between its walls, 1.4 m at most, is too short), with
 # the grass polyline rising or falling at most SPAWN_MAX_RISE over it
 SPAWN_BACK, SPAWN_FRONT, SPAWN_MAX_RISE = 0.6, 0.9, 0.25
+# terrain_levels: an episode that covers at least LEVEL_UP of the way from its start to the finish
+# moves its env's next course one level up, one that covers less than LEVEL_DOWN one level down
+# (legged_gym's terrain curriculum: up past half the terrain, down well short of it)
+LEVEL_UP, LEVEL_DOWN = 0.5, 0.25
 MAX_SPEED, MAX_TURN_RATE = 2.0 * FPS, 0.5 * math.pi * FPS   # Box2D's per-step motion caps
 ROTOR_ARMATURE = 1e4         # kg m^2: the rotor keeps its speed within a substep (dv ~ 1e-5 rad/s)
 JOINTS = ("hip0", "knee0", "hip1", "knee1")
@@ -238,12 +247,14 @@ class BipedalWalker(MjxEnv):
     supports_native = True
     native_model_fields = ("dof_frictionloss", "tendon_range")   # step_model's motor caps, limits
     costly_reset = True          # a course, the reset kinematics and the lidar per fresh episode
-    training_options = ("spawn", "fall_reward")   # options that only shape training: evaluations drop them
+    # options that only shape training: evaluations drop them
+    training_options = ("spawn", "fall_reward", "terrain_levels")
 
     def __init__(self, hardcore: bool = False, substeps: int = 4, iterations: int = 4,
                  ls_iterations: int = 8, backend: str = "jax", warp_worlds: int = 1024,
                  mujoco_threads: int = 0, obstacle_prob: float = 1.0,
-                 obstacle_scale: float = 1.0, spawn: str = "start", fall_reward: float = -100.0):
+                 obstacle_scale: float = 1.0, spawn: str = "start", fall_reward: float = -100.0,
+                 terrain_levels: int = 0):
         if not isinstance(hardcore, (bool, np.bool_)):
             raise ValueError(f"hardcore must be True or False, got {hardcore!r}")
         if not 0.0 <= obstacle_prob <= 1.0:
@@ -263,6 +274,13 @@ class BipedalWalker(MjxEnv):
                 or not -1000.0 <= fall_reward <= 0.0:
             raise ValueError(f"fall_reward={fall_reward!r} must be a number in [-1000, 0] (the "
                              "reward of the step that falls; -100 is Gymnasium's)")
+        if isinstance(terrain_levels, bool) or not isinstance(terrain_levels, (int, np.integer)) \
+                or not (terrain_levels == 0 or 2 <= terrain_levels <= 100):
+            raise ValueError(f"terrain_levels={terrain_levels!r} must be 0 (off) or an integer in "
+                             "2..100 (the levels of a per-env obstacle curriculum)")
+        if terrain_levels and not hardcore:
+            raise ValueError(f"terrain_levels={terrain_levels!r} grades hardcore obstacles; normal "
+                             "courses have none: use it with bipedal_walker_hardcore")
         if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or not 1 <= substeps <= 40:
             raise ValueError(f"substeps={substeps!r} must be an integer in 1..40 (physics steps per 20 ms)")
         if iterations < 1 or ls_iterations < 1:
@@ -279,6 +297,9 @@ class BipedalWalker(MjxEnv):
         self.obstacle_prob, self.obstacle_scale = float(obstacle_prob), float(obstacle_scale)
         self.spawn = spawn
         self.fall_reward = float(fall_reward)
+        self.terrain_levels = int(terrain_levels)
+        if self.terrain_levels:      # the capability exists only with the curriculum on
+            self.reset_after = self._reset_after
         self.n_corners = sum(len(c) for c, _ in _FEATURES)
         self.n_edges = sum(len(e) for _, e in _FEATURES)
         self._plane_mocap = np.array([model.body(f"plane{i}_{p}").mocapid[0]
@@ -309,8 +330,23 @@ class BipedalWalker(MjxEnv):
 
     # --- API -----------------------------------------------------------------------------------
     def reset(self, key: jax.Array) -> State:
+        return self._reset_at(key, jnp.zeros((), jnp.int32) if self.terrain_levels else None)
+
+    def _reset_after(self, key: jax.Array, previous: State) -> State:
+        """``terrain_levels``: the next course one level up, down or the same (see the module
+        docstring), from how far the episode that ended in ``previous`` got."""
+        x0 = previous.info["level_x0"]
+        covered = (previous.metrics["x_position"] - x0) / (FINISH_X - x0)
+        step = (covered >= LEVEL_UP).astype(jnp.int32) - (covered < LEVEL_DOWN).astype(jnp.int32)
+        level = jnp.clip(previous.info["terrain_level"] + step, 0, self.terrain_levels - 1)
+        return self._reset_at(key, level)
+
+    def _reset_at(self, key: jax.Array, level: jax.Array | None) -> State:
+        """A fresh episode; with ``terrain_levels`` on a course of curriculum ``level``."""
         k_terrain, k_push = jax.random.split(key)
-        terrain = bt.generate(k_terrain, self.hardcore, self.obstacle_prob, self.obstacle_scale)
+        prob = (self.obstacle_prob if level is None
+                else self.obstacle_prob * level.astype(jnp.float32) / (self.terrain_levels - 1))
+        terrain = bt.generate(k_terrain, self.hardcore, prob, self.obstacle_scale)
         push = jax.random.uniform(k_push, (), minval=-INITIAL_RANDOM, maxval=INITIAL_RANDOM)
         qvel = jnp.zeros(self.mj_model.nv).at[0].set(push / FPS / self._total_mass)
         qpos = (self._qpos0 if self.spawn == "start"
@@ -322,6 +358,8 @@ class BipedalWalker(MjxEnv):
         info = {"terrain": terrain, "shaping": self._shaping(data.qpos),
                 "heuristic": heur.initial_state(), "foot_near": near,
                 "foot_touching": jnp.concatenate([near, jnp.full_like(near, -1)], -1)}
+        if level is not None:
+            info.update(terrain_level=level, level_x0=data.qpos[0])
         metrics = {"x_position": data.qpos[0], "forward_velocity": zero, "fell": zero,
                    "finished": zero, "unstable": zero}
         return State(pipeline_state=data, obs=obs, reward=zero, done=zero, metrics=metrics,

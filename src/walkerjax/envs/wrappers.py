@@ -33,12 +33,29 @@ def diverged(state) -> jax.Array:
     return ~jnp.stack(ok).all()       # NaN compares False: it counts as diverged
 
 
+def reset_after(env, key, previous):
+    """The first state of the episode after the one that ended in ``previous``: the env's
+    ``reset_after`` (a wrapper's passes it down to the raw env's) where it has one, else
+    ``env.reset(key)``."""
+    f = getattr(env, "reset_after", None)
+    return f(key, previous) if callable(f) else env.reset(key)
+
+
 class Wrapper(Env):
     def __init__(self, env: Env):
         self.env = env
 
     def reset(self, key):
         return self.env.reset(key)
+
+    @property
+    def reset_after(self):
+        """Present (not None) where the raw env has ``reset_after``: then this wrapper's
+        ``_reset_after``, which adds to the fresh episode what the wrapper's ``reset`` adds."""
+        return None if getattr(self.unwrapped, "reset_after", None) is None else self._reset_after
+
+    def _reset_after(self, key, previous):
+        return reset_after(self.env, key, previous)
 
     def step(self, state, action):
         return self.env.step(state, action)
@@ -88,7 +105,13 @@ class EpisodeWrapper(Wrapper):
         self.episode_length = int(episode_length)
 
     def reset(self, key):
-        state = self.env.reset(key)
+        return self._started(self.env.reset(key))
+
+    def _reset_after(self, key, previous):
+        return self._started(reset_after(self.env, key, previous))
+
+    @staticmethod
+    def _started(state):
         info = dict(state.info, steps=jnp.zeros((), jnp.int32), truncation=jnp.zeros(()))
         return state.replace(info=info)
 
@@ -126,8 +149,11 @@ class AutoResetWrapper(Wrapper):
 
     def reset(self, key):
         key, sub = jax.random.split(key)
-        state = self.env.reset(sub)
-        return self._with_stats(state, key)
+        return self._with_stats(self.env.reset(sub), key)
+
+    def _reset_after(self, key, previous):
+        key, sub = jax.random.split(key)
+        return self._with_stats(reset_after(self.env, sub, previous), key)
 
     def _with_stats(self, state, key):
         zero = jnp.zeros(())
@@ -166,9 +192,10 @@ class AutoResetWrapper(Wrapper):
                              info=dict(state.info, nonfinite=bad.astype(jnp.float32)))
 
     def _fresh(self, state):
-        """The next episode's first state, from the env's own key."""
+        """The next episode's first state, from the env's own key (and, for an env with
+        ``reset_after``, from the episode that ended)."""
         key, sub = jax.random.split(state.info["rng"])
-        return self._with_stats(self.env.reset(sub), key)
+        return self._with_stats(reset_after(self.env, sub, state), key)
 
     def _finish(self, state, fresh):
         """Episode statistics updated, and ``fresh`` in place of the envs that ended."""
@@ -224,6 +251,9 @@ class VmapWrapper(Wrapper):
 
     def reset(self, keys):
         return jax.vmap(self.env.reset)(keys)
+
+    def _reset_after(self, keys, previous):
+        return jax.vmap(lambda k, p: reset_after(self.env, k, p))(keys, previous)
 
     def step(self, state, action):
         return step_batch(self.env, state, action)
