@@ -8,6 +8,8 @@
 # (lower ones); examples/bipedal_transfer.py --curriculum chains such stages (docs/results/bipedal_walker.md:
 # "What the transferred policies do on hardcore courses"). env.spawn=course starts training episodes
 # anywhere on open ground of the course (evaluations still start on the pad).
+# env.terrain_levels=10 grades each env's courses by how far its last episode got (a per-env
+# curriculum; 12.6 M CPU steps ended where plain transfer does, docs/results/bipedal_walker.md).
 env: bipedal_walker_hardcore
 init_from: runs/bw_normal
 algo: ppo
