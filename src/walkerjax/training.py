@@ -207,8 +207,9 @@ class Program:
                        nonfinite_resets=jnp.sum(traj.nonfinite))
         if c.normalize_reward:
             metrics["return_std"] = jnp.sqrt(ts.reward_stats.var[0])
-        if "terrain_level" in ts.env_state.info:     # a per-env curriculum's mean level
-            metrics["terrain_level"] = jnp.mean(ts.env_state.info["terrain_level"].astype(jnp.float32))
+        info = getattr(ts.env_state, "info", {})    # an env state need not be a State
+        if "terrain_level" in info:                  # a per-env curriculum's mean level
+            metrics["terrain_level"] = jnp.mean(info["terrain_level"].astype(jnp.float32))
         return ts, metrics
 
     def with_env_steps(self, metrics: dict) -> dict:
