@@ -8,11 +8,12 @@ import json
 
 import pytest
 
+from walkerjax import bench
 from walkerjax.cli import main
 
 ARGS = ["bench", "--envs", "passive_walker", "--backends", "mujoco", "warp", "--batches", "8",
         "--jobs", "2", "--iterations", "2", "--rollout-length", "8", "--physics-steps", "100",
-        "--no-cached-run", "--no-brax", "--set", "epochs=2", "minibatches=2",
+        "--no-cached-run", "--set", "epochs=2", "minibatches=2",
         "policy_hidden=[16,16]", "value_hidden=[16,16]"]
 
 
@@ -20,9 +21,15 @@ ARGS = ["bench", "--envs", "passive_walker", "--backends", "mujoco", "warp", "--
 def bench_out(tmp_path_factory):
     out = tmp_path_factory.mktemp("bench")
     real = importlib.util.find_spec
-    with pytest.MonkeyPatch.context() as mp:      # a machine without MuJoCo Warp
+    # A machine without MuJoCo Warp, and with a Brax that is found but fails to import.
+    with pytest.MonkeyPatch.context() as mp:
         mp.setattr(importlib.util, "find_spec",
-                   lambda name, *a: None if name == "mujoco_warp" else real(name, *a))
+                   lambda name, *a: None if name == "mujoco_warp" else
+                   object() if name == "brax" else real(name, *a))
+
+        def broken_brax(*_):
+            raise ModuleNotFoundError("No module named 'flax'")
+        mp.setattr(bench, "brax_ppo_rate", broken_brax)
         assert main(ARGS + ["--out", str(out)]) == 0
     return out
 
@@ -30,9 +37,11 @@ def bench_out(tmp_path_factory):
 def test_bench_rows(bench_out):
     rows = json.loads((bench_out / "bench.json").read_text())["rows"]
     by_kind = {(r["backend"], r["kind"]): r for r in rows}
-    assert sorted(by_kind) == [("mujoco", "physics"), ("mujoco", "sweep"), ("mujoco", "train"),
-                               ("native", "native"), ("warp", "physics")]
+    assert sorted(by_kind) == [("mujoco", "brax ppo"), ("mujoco", "physics"), ("mujoco", "sweep"),
+                               ("mujoco", "train"), ("native", "native"), ("warp", "physics")]
     assert "mujoco_warp is not installed" in by_kind["warp", "physics"]["unavailable"]
+    assert by_kind["mujoco", "brax ppo"]["unavailable"] == (
+        "ModuleNotFoundError: No module named 'flax'")     # the rows after it still ran
     phys, trained, swept = (by_kind["mujoco", k] for k in ("physics", "train", "sweep"))
     native = by_kind["native", "native"]
     for r in (phys, native):     # 5 ms control steps of 1 ms physics steps

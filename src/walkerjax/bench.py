@@ -226,9 +226,14 @@ def run(envs: Sequence[str] = ("passive_walker",), backends: Sequence[str] = ("a
                      **({"compile_cached_s": cached["compile_s"]} if cached_run else {}),
                      "learner_share": 1.0 - steady / rows[-1]["env_steps_per_s"]})
                 if brax and backend != "warp" and batch % recipe.minibatches == 0:
-                    row = brax_ppo_rate(cfg, iterations)
-                    add({**base, "kind": "brax ppo", **row,
-                         "walkerjax_speedup": steady / row["env_steps_per_s"]})
+                    try:
+                        row = brax_ppo_rate(cfg, iterations)
+                    except Exception as e:  # noqa: BLE001 (a broken Brax install costs one row)
+                        add({**base, "kind": "brax ppo",
+                             "unavailable": f"{type(e).__name__}: {e}"[:300]})
+                    else:
+                        add({**base, "kind": "brax ppo", **row,
+                             "walkerjax_speedup": steady / row["env_steps_per_s"]})
                 if jobs > 1 and batch % jobs == 0:
                     try:
                         swept = train_rate(cfg.replace(num_envs=batch // jobs), jobs)
