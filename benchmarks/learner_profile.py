@@ -5,9 +5,10 @@ median of ``repeats`` runs of ``iterations`` iterations:
 
 * **physics**: ``rollout_length`` auto-reset env steps driven by the env's expert (no network);
 * **rollout**: :func:`walkerjax.rollout.rollout` (policy sampling and the value passes on top of
-  the physics);
+  the physics), returning its trajectories;
 * **iteration**: :meth:`walkerjax.training.Program.iteration` (rollout, reward normalisation, GAE,
-  the ``epochs`` x ``minibatches`` update, observation statistics).
+  the ``epochs`` x ``minibatches`` update, observation statistics), returning the state and
+  metrics, as :meth:`walkerjax.training.Program.run_segment` does.
 
 The timed runs of the three alternate, so a slow spell of a shared machine hits all of them.
 
@@ -53,13 +54,14 @@ def breakdown(config, iterations: int, repeats: int) -> dict:
             return s, None
         return jax.lax.scan(one, ts.env_state, None, length=iterations)[0].obs
 
+    # The rollout and iteration programs return all they compute (state, trajectories, metrics),
+    # as training does: returning a part would let XLA drop the rest (the value passes of an
+    # unused trajectory, the last update of the value net) and time less than training pays.
     def acting(ts):
-        return jax.lax.scan(lambda t, _: (rollout(program, t)[0], None), ts, None,
-                            length=iterations)[0].env_state.obs
+        return jax.lax.scan(lambda t, _: rollout(program, t), ts, None, length=iterations)
 
     def whole(ts):
-        return jax.lax.scan(lambda t, _: (program.iteration(t, hp)[0], None), ts, None,
-                            length=iterations)[0].policy
+        return jax.lax.scan(lambda t, _: program.iteration(t, hp), ts, None, length=iterations)
 
     programs, out = {}, {}
     for name, fn in (("physics", physics), ("rollout", acting), ("iteration", whole)):
