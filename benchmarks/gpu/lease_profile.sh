@@ -1,0 +1,18 @@
+#!/usr/bin/env bash
+# One GPU lease: where a training iteration's time goes (benchmarks/learner_profile.py, whose
+# programs return all they compute) at 4,096 and 16,384 envs on MJX-JAX and, when mujoco_warp
+# imports, on MuJoCo Warp; then the 24-job sweep against one job of 24,576 envs (walkerjax bench).
+# Run from the repo root on the GPU host after installing the MuJoCo wheels; JSON and logs land
+# in $OUT as each step ends, each step capped by `timeout` so the call ends inside its limit.
+set -u
+export PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCATE=false
+nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$OUT/gpu.txt"
+quiet() { grep -v -i -e warn -e "^Module " ; }
+backends=jax
+python3 -c "import mujoco_warp" 2>/dev/null && backends="jax warp"
+(cd benchmarks && timeout "${PROFILE_S:-300}" python3 learner_profile.py --backends $backends \
+  --batches ${PROFILE_BATCHES:-4096 16384} --name learner_profile 2>&1 | quiet | tee "$OUT/learner_profile.log")
+timeout "${SWEEP_S:-240}" python3 -m walkerjax bench --envs passive_walker --backends jax \
+  --batches 24576 --jobs 24 --no-cached-run --no-native --no-brax --out "$OUT/bench24" 2>&1 \
+  | quiet | tee "$OUT/bench24.log"
+ls -la "$OUT"
