@@ -1,24 +1,29 @@
 """Where one PPO training iteration spends its time: physics, acting, and the learner's update.
 
-Three programs on the same env, backend, batch and recipe, each compiled apart and timed as the
+Four programs on the same env, backend, batch and recipe, each compiled apart and timed as the
 median of ``repeats`` runs of ``iterations`` iterations:
 
 * **physics**: ``rollout_length`` auto-reset env steps driven by the env's expert (no network);
+* **sampled**: the same env steps under the policy's sampled actions
+  (:func:`walkerjax.rollout.sample_actions`), without the value passes, log-probabilities
+  (dropped by XLA: unused here) and expert labels;
 * **rollout**: :func:`walkerjax.rollout.rollout` (policy sampling and the value passes on top of
   the physics), returning its trajectories;
 * **iteration**: :meth:`walkerjax.training.Program.iteration` (rollout, reward normalisation, GAE,
   the ``epochs`` x ``minibatches`` update, observation statistics), returning the state and
   metrics, as :meth:`walkerjax.training.Program.run_segment` does.
 
-The timed runs of the three alternate, so a slow spell of a shared machine hits all of them.
+The timed runs of the four alternate, so a slow spell of a shared machine hits all of them.
 
-The differences are the acting cost (rollout - physics) and the update cost (iteration - rollout)
-per iteration. The physics row is driven by the expert, the rollout by the policy's sampled
-actions: on MJX, whose constraint solver iterates until it converges (up to its cap), exploratory
-actions can make the physics itself dearer, and "acting" holds that too (on the 2-core CPU the
-passive walker's MJX steps took 40 % longer under the initial policy's samples than under the
-expert, with the same random draws taken before the loop: the draws cost nothing). Prints a table and writes ``learner_profile.json`` under ``$OUT`` (default
-``benchmarks/results``).
+The differences are the acting cost (rollout - physics), split into the policy's sampling with
+the physics under its actions (sampled - physics) and the value passes, log-probabilities and
+expert labels (rollout - sampled), and the update cost (iteration - rollout) per iteration. The
+physics row is driven by the expert, the rollout by the policy's sampled actions: on MJX, whose
+constraint solver iterates until it converges (up to its cap), exploratory actions can make the
+physics itself dearer, and "sampling" holds that too (on the 2-core CPU the passive walker's MJX
+steps took 40 % longer under the initial policy's samples than under the expert, with the same
+random draws taken before the loop: the draws cost nothing). Prints a table and writes
+``learner_profile.json`` under ``$OUT`` (default ``benchmarks/results``).
 
     python benchmarks/learner_profile.py --env passive_walker --backends mujoco jax --batches 256
 """
@@ -35,7 +40,7 @@ from common import table, write
 from walkerjax.bench import RECIPE
 from walkerjax.config_io import apply_overrides
 from walkerjax.envs import step_batch
-from walkerjax.rollout import rollout
+from walkerjax.rollout import rollout, sample_actions
 from walkerjax.training import Program
 
 
@@ -54,6 +59,17 @@ def breakdown(config, iterations: int, repeats: int) -> dict:
             return s, None
         return jax.lax.scan(one, ts.env_state, None, length=iterations)[0].obs
 
+    def sampled(ts):       # the physics under the policy's sampled actions, no value passes
+        policy = program.policy(ts.policy)
+
+        def step(c, _):
+            s, key = c
+            key, k = jax.random.split(key)
+            action = sample_actions(program, policy, ts.obs_stats, s.obs, k)[3]
+            return (step_batch(env, s, action), key), None
+        return jax.lax.scan(step, (ts.env_state, ts.key), None,
+                            length=iterations * config.rollout_length)[0][0].obs
+
     # The rollout and iteration programs return all they compute (state, trajectories, metrics),
     # as training does: returning a part would let XLA drop the rest (the value passes of an
     # unused trajectory, the last update of the value net) and time less than training pays.
@@ -64,12 +80,13 @@ def breakdown(config, iterations: int, repeats: int) -> dict:
         return jax.lax.scan(lambda t, _: program.iteration(t, hp), ts, None, length=iterations)
 
     programs, out = {}, {}
-    for name, fn in (("physics", physics), ("rollout", acting), ("iteration", whole)):
+    for name, fn in (("physics", physics), ("sampled", sampled), ("rollout", acting),
+                     ("iteration", whole)):
         t = time.perf_counter()
         programs[name] = jax.jit(fn).lower(ts).compile()
         out[name] = {"compile_s": time.perf_counter() - t, "runs_s": []}
         jax.block_until_ready(programs[name](ts))                  # warm-up
-    for _ in range(repeats):        # interleaved, so a slow spell of the machine hits all three
+    for _ in range(repeats):        # interleaved, so a slow spell of the machine hits all of them
         for name, compiled in programs.items():
             t = time.perf_counter()
             jax.block_until_ready(compiled(ts))
@@ -79,6 +96,8 @@ def breakdown(config, iterations: int, repeats: int) -> dict:
     per = {k: v["s_per_iteration"] for k, v in out.items()}
     steps = config.num_envs * config.rollout_length
     out["acting_s"] = per["rollout"] - per["physics"]
+    out["sampling_s"] = per["sampled"] - per["physics"]
+    out["value_logprob_labels_s"] = per["rollout"] - per["sampled"]
     out["update_s"] = per["iteration"] - per["rollout"]
     out["train_env_steps_per_s"] = steps / per["iteration"]
     out["physics_env_steps_per_s"] = steps / per["physics"]
@@ -107,11 +126,13 @@ def main() -> None:
             per = {k: r[k]["s_per_iteration"] for k in ("physics", "rollout", "iteration")}
             results.append({"env": args.env, "backend": backend, "batch": batch, **r})
             rows.append([backend, batch, per["physics"] * 1e3, r["acting_s"] * 1e3,
+                         r["sampling_s"] * 1e3, r["value_logprob_labels_s"] * 1e3,
                          r["update_s"] * 1e3, per["iteration"] * 1e3,
                          f"{r['update_s'] / per['iteration']:.0%}",
                          r["train_env_steps_per_s"], r["physics_env_steps_per_s"]])
             table(f"{args.env}: ms per training iteration ({recipe.rollout_length} steps x batch)",
-                  ["backend", "batch", "physics", "acting", "update", "iteration",
+                  ["backend", "batch", "physics", "acting", "of it: sampling",
+                   "of it: value, log-prob, labels", "update", "iteration",
                    "update share", "train steps/s", "physics steps/s"], rows)
             write(args.name, {"settings": {"iterations": args.iterations,
                                            "recipe": recipe.to_dict()},

@@ -32,6 +32,16 @@ class Transition(NamedTuple):
     nonfinite: jax.Array           # 1 where the step diverged and the env was reset (no learning)
 
 
+def sample_actions(program, policy, obs_stats, raw_obs, key, std_scale=1.0):
+    """(normalised obs, raw pre-squash sample, its log-probability, env action) for a batch of
+    raw observations: the policy's distribution with its std multiplied by ``std_scale``."""
+    obs = normalization.normalize(obs_stats, raw_obs) if program.config.normalize_obs else raw_obs
+    dist = jax.vmap(policy.dist)(obs).widened(std_scale)
+    raw = jax.vmap(lambda d, k: d.sample(k))(dist, jax.random.split(key, program.config.num_envs))
+    logp = jax.vmap(lambda d, r: d.log_prob(r))(dist, raw)
+    return obs, raw, logp, jax.vmap(lambda d, r: d.postprocess(r))(dist, raw)
+
+
 def rollout(program, ts, std_scale=1.0):
     """``rollout_length`` steps of the auto-reset envs, actions sampled from the policy with its
     std multiplied by ``std_scale`` (log-probabilities of that distribution).
@@ -49,11 +59,8 @@ def rollout(program, ts, std_scale=1.0):
 
     def body(carry, key):
         env_state = carry
-        obs = norm(env_state.obs)
-        dist = jax.vmap(policy.dist)(obs).widened(std_scale)
-        raw = jax.vmap(lambda d, k: d.sample(k))(dist, jax.random.split(key, c.num_envs))
-        logp = jax.vmap(lambda d, r: d.log_prob(r))(dist, raw)
-        action = jax.vmap(lambda d, r: d.postprocess(r))(dist, raw)
+        obs, raw, logp, action = sample_actions(program, policy, ts.obs_stats, env_state.obs, key,
+                                                std_scale)
         expert_action = expert(env_state) if expert is not None else jnp.zeros_like(action)
         nxt = step_batch(env, env_state, action)
         trunc = nxt.info["truncation"]
