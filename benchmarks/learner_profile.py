@@ -52,23 +52,22 @@ def breakdown(config, iterations: int, repeats: int) -> dict:
     env = program.env
     expert = jax.vmap(env.unwrapped.expert_action)
 
-    def physics(ts):
-        def one(s, _):
-            s, _ = jax.lax.scan(lambda s, _: (step_batch(env, s, expert(s)), None), s, None,
-                                length=config.rollout_length)
-            return s, None
-        return jax.lax.scan(one, ts.env_state, None, length=iterations)[0].obs
-
-    def sampled(ts):       # the physics under the policy's sampled actions, no value passes
-        policy = program.policy(ts.policy)
-
-        def step(c, _):
-            s, key = c
+    def drive(ts, action):
+        """The env observations after ``iterations x rollout_length`` auto-reset steps under
+        ``action(state, key)``."""
+        def step(carry, _):
+            s, key = carry
             key, k = jax.random.split(key)
-            action = sample_actions(program, policy, ts.obs_stats, s.obs, k)[3]
-            return (step_batch(env, s, action), key), None
+            return (step_batch(env, s, action(s, k)), key), None
         return jax.lax.scan(step, (ts.env_state, ts.key), None,
                             length=iterations * config.rollout_length)[0][0].obs
+
+    def physics(ts):
+        return drive(ts, lambda s, _: expert(s))
+
+    def sampled(ts):       # the policy's sampled actions; no value passes, no labels
+        policy = program.policy(ts.policy)
+        return drive(ts, lambda s, k: sample_actions(program, policy, ts.obs_stats, s.obs, k)[3])
 
     # The rollout and iteration programs return all they compute (state, trajectories, metrics),
     # as training does: returning a part would let XLA drop the rest (the value passes of an
