@@ -56,6 +56,7 @@ class _Minimal(Env):
     ("foot_contact_height", "low", "foot_contact_height='low' must be None (absent) or a number"),
     ("foot_contact", True, "foot_contact=True must be None"),
     ("metric_names", ["x_position"], "metric_names must be a tuple"),
+    ("info_metrics", ("level", 3), "info_metrics must be a tuple of State.info keys"),
 ])
 def test_a_broken_env_is_refused_naming_what_is_wrong(attr, value, says):
     assert check_protocol(_Minimal())                 # no capabilities at all is fine

@@ -257,5 +257,5 @@ def test_progress_eta_after_a_resume_uses_this_processes_rate(monkeypatch):
     line = out.getvalue()
     assert "ETA     30 s" in line and "700/1,000" in line and line.rstrip().endswith("by job: 1.0 -2.5")
     p.update({"env_steps": 800, "episode_return": 1.0, "episode_distance": 2.0,
-              "steps_per_second": 10.0, "terrain_level": 2.25})     # a terrain curriculum's level
-    assert out.getvalue().splitlines()[-1].endswith("level 2.25")
+              "steps_per_second": 10.0, "info_metrics": {"terrain_level": 2.25}})  # an env's
+    assert out.getvalue().splitlines()[-1].endswith("  terrain_level 2.25")

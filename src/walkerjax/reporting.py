@@ -123,8 +123,8 @@ def short_run_info(info: dict | None = None) -> dict:
 class ProgressPrinter:
     """One line per segment: steps, return, distance, steps/s and ETA (from this process's rate,
     so a resumed run's ETA ignores the ``start_steps`` done before it), on stderr; with
-    ``info["terrain_level"]`` (a terrain curriculum's mean level) and ``info["job_returns"]``
-    (a sweep chunk's per-job returns) those too."""
+    ``info["info_metrics"]`` (the env's, e.g. a terrain curriculum's mean level) and
+    ``info["job_returns"]`` (a sweep chunk's per-job returns) those too."""
 
     def __init__(self, total_steps: int, enabled: bool = True, stream=None, start_steps: int = 0):
         self.total = total_steps
@@ -144,7 +144,7 @@ class ProgressPrinter:
         print(f"[{bar}] {done:>11,d}/{self.total:,d} steps  return {info['episode_return']:9.3f}"
               f"  distance {info['episode_distance']:7.2f} m  {info['steps_per_second']:>10,.0f} steps/s"
               f"  ETA {eta:6.0f} s"
-              + (f"  level {info['terrain_level']:.2f}" if "terrain_level" in info else "")
+              + "".join(f"  {k} {v:.2f}" for k, v in info.get("info_metrics", {}).items())
               + _job_returns(info.get("job_returns")),
               file=self.stream, flush=True)
 

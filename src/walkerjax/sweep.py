@@ -410,7 +410,8 @@ def sweep(config: TrainConfig, grid: Mapping[Any, Sequence[Any]], *, devices=Non
                     print(f"group {g + 1}/{len(groups)} jobs {start + 1}-{start + len(chunk)} of "
                           f"{len(idx)}:", end=" ", file=sys.stderr, flush=True)
                     printer.update({"env_steps": int(m["env_steps"][0, -1]),
-                                    "steps_per_second": steps / dt, **_progress(m)})
+                                    "steps_per_second": steps / dt,
+                                    **_progress(m, program.env.unwrapped.info_metrics)})
                 ahead = dt + (evals.seconds if evals else 0.0)
                 stop = out_of_time(ahead=ahead) and s + 1 < c0.num_segments
                 if evals and (stop or (s + 1) % c0.eval_every == 0 or s + 1 == c0.num_segments):
@@ -514,16 +515,16 @@ def _result(jobs, per_job_metrics, per_job_params, per_job_evals, keep_params, c
                        if with_evals and keep_params else None)
 
 
-def _progress(m: dict, max_jobs: int = 16) -> dict:
-    """A segment's progress-line figures: the jobs' mean return and distance at its last
-    iteration and, for a chunk of at most ``max_jobs`` jobs, each job's mean return over it.
+def _progress(m: dict, info_metrics: tuple[str, ...] = (), max_jobs: int = 16) -> dict:
+    """A segment's progress-line figures: the jobs' mean return and distance (and the env's
+    ``info_metrics``) at its last iteration and, for a chunk of at most ``max_jobs`` jobs, each
+    job's mean return over it.
     NaN (no finished episode yet) stays NaN, without numpy's empty-slice warning."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         info = {"episode_return": float(np.nanmean(m["episode_return"][:, -1])),
                 "episode_distance": float(np.nanmean(m["episode_distance"][:, -1]))}
-        if "terrain_level" in m:
-            info["terrain_level"] = float(np.mean(m["terrain_level"][:, -1]))
+        info["info_metrics"] = {k: float(np.mean(m[k][:, -1])) for k in info_metrics}
         if m["episode_return"].shape[0] <= max_jobs:
             info["job_returns"] = np.nanmean(m["episode_return"], axis=1).tolist()
     return info

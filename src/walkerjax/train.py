@@ -206,9 +206,9 @@ def _train(program: Program, tracker: loggers.Logger, t_start: float, *, progres
                 "env_steps": int(metrics["env_steps"][-1]),
                 "episode_return": float(metrics["episode_return"][-1]),
                 "episode_distance": float(metrics["episode_distance"][-1]),
-                "steps_per_second": steps / dt, "metrics": metrics}
-        if "terrain_level" in metrics:
-            info["terrain_level"] = float(metrics["terrain_level"][-1])
+                "steps_per_second": steps / dt, "metrics": metrics,
+                "info_metrics": {k: float(metrics[k][-1])
+                                 for k in program.env.unwrapped.info_metrics}}
         printer.update(info)
         tracker.log_segment(info)
         if callback is not None:

@@ -207,9 +207,8 @@ class Program:
                        nonfinite_resets=jnp.sum(traj.nonfinite))
         if c.normalize_reward:
             metrics["return_std"] = jnp.sqrt(ts.reward_stats.var[0])
-        info = getattr(ts.env_state, "info", {})    # an env state need not be a State
-        if "terrain_level" in info:                  # a per-env curriculum's mean level
-            metrics["terrain_level"] = jnp.mean(info["terrain_level"].astype(jnp.float32))
+        for k in self.env.unwrapped.info_metrics:   # e.g. a per-env curriculum's mean level
+            metrics[k] = jnp.mean(ts.env_state.info[k].astype(jnp.float32))
         return ts, metrics
 
     def with_env_steps(self, metrics: dict) -> dict:

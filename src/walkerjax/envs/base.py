@@ -64,6 +64,9 @@ class Env:
     """
 
     metric_names: tuple[str, ...] = ("x_position", "forward_velocity")
+    # State.info keys holding one number per env whose mean over the envs is a training metric,
+    # shown on the progress lines too (e.g. a per-env curriculum's level).
+    info_metrics: tuple[str, ...] = ()
     expert_action: Callable[[State], jax.Array] | None = None
     foot_heights: Callable[[Any], jax.Array] | None = None
     foot_contact: Callable[[Any], jax.Array] | None = None
@@ -120,7 +123,8 @@ CAPABILITIES = {
 
 def check_protocol(env: Env) -> Env:
     """Raises ``TypeError`` naming what ``env`` lacks of the :class:`Env` protocol (required
-    members, :data:`CAPABILITIES` of the wrong kind, ``metric_names`` that are not strings);
+    members, :data:`CAPABILITIES` of the wrong kind, ``metric_names`` or ``info_metrics`` that
+    are not tuples of strings);
     returns ``env``."""
     raw = getattr(env, "unwrapped", None)
     name = type(raw if raw is not None else env).__name__
@@ -141,10 +145,10 @@ def check_protocol(env: Env) -> Env:
             ok = v is None or callable(v)
         if not ok:
             raise TypeError(f"env {name}: {cap}={v!r} must be None (absent) or {what}")
-    names = getattr(raw, "metric_names", ())
-    if not (isinstance(names, tuple) and all(isinstance(n, str) for n in names)):
-        raise TypeError(f"env {name}: metric_names must be a tuple of State.metrics keys, got "
-                        f"{names!r}")
+    for attr, what in (("metric_names", "State.metrics"), ("info_metrics", "State.info")):
+        names = getattr(raw, attr, ())
+        if not (isinstance(names, tuple) and all(isinstance(n, str) for n in names)):
+            raise TypeError(f"env {name}: {attr} must be a tuple of {what} keys, got {names!r}")
     return env
 
 

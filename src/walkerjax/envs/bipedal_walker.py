@@ -300,6 +300,7 @@ class BipedalWalker(MjxEnv):
         self.terrain_levels = int(terrain_levels)
         if self.terrain_levels:      # the capability exists only with the curriculum on
             self.reset_after = self._reset_after
+            self.info_metrics = ("terrain_level",)
         self.n_corners = sum(len(c) for c, _ in _FEATURES)
         self.n_edges = sum(len(e) for _, e in _FEATURES)
         self._plane_mocap = np.array([model.body(f"plane{i}_{p}").mocapid[0]
