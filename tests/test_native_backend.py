@@ -260,7 +260,7 @@ def test_physics_state_interface_and_errors():
     md.qpos[:] = np.asarray(d.qpos, np.float64)
     mujoco.mj_kinematics(m, md)
     np.testing.assert_allclose(d.geom_xpos, md.geom_xpos, atol=1e-5)
-    with pytest.raises(AttributeError, match="not part of the native-MuJoCo physics state.*geom_xpos"):
+    with pytest.raises(AttributeError, match="not part of the physics state an env carries.*geom_xpos"):
         _ = d.xquat
     moved = d.replace(qpos=d.qpos + 1.0)
     np.testing.assert_allclose(moved.qpos, d.qpos + 1.0)

@@ -8,8 +8,8 @@ Brax's trainers run walkerjax envs; Brax and MuJoCo Playground envs (Playground'
 
 Physics backends (``BACKENDS``): ``"jax"`` and ``"warp"`` are MJX's implementations
 (``pipeline_state`` is an ``mjx.Data``); ``"mujoco"`` is native C MuJoCo on a CPU thread pool,
-called from the compiled program (``pipeline_state`` is a
-:class:`walkerjax.envs.native.PhysicsState`). Env code reads only the interface both provide
+called from the compiled program. ``pipeline_state`` is a :class:`PhysicsState` on "jax" and
+"mujoco" and an ``mjx.Data`` on "warp". Env code reads only the interface all provide
 (see :mod:`walkerjax.envs.native`): qpos, qvel, act, time, ctrl, the derived fields the env
 lists in ``derived_fields``, ``replace`` and ``where``.
 """
@@ -27,6 +27,58 @@ import numpy as np
 from mujoco import mjx
 
 BACKENDS = ("jax", "warp", "mujoco")
+
+
+# What a physics step starts from: MuJoCo's state, its solver warm start, the inputs the env sets.
+STATE_FIELDS = ("qpos", "qvel", "act", "time", "ctrl", "qacc_warmstart", "mocap_pos", "mocap_quat")
+# Inputs that MJX-JAX carries too (in PhysicsState.derived): applied forces an env may set.
+APPLIED_FIELDS = ("qfrc_applied", "xfrc_applied")
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class PhysicsState:
+    """The physics state of one env (or a batch, with leading axes) that ``State.pipeline_state``
+    holds under ``backend="jax"`` and ``"mujoco"``: what the next physics step starts from
+    (:data:`STATE_FIELDS`) and the env's ``MjxEnv.derived_fields``, nothing else.
+
+    ``derived`` maps the env's declared derived fields to arrays; they read as attributes
+    (``state.xpos``) like the state fields."""
+
+    qpos: jax.Array
+    qvel: jax.Array
+    act: jax.Array
+    time: jax.Array
+    ctrl: jax.Array
+    qacc_warmstart: jax.Array
+    mocap_pos: jax.Array
+    mocap_quat: jax.Array
+    derived: dict = dataclasses.field(default_factory=dict)
+
+    def __getattr__(self, name):   # only reached when normal attribute lookup fails
+        derived = self.__dict__.get("derived", {})
+        if name in derived:
+            return derived[name]
+        raise AttributeError(
+            f"{name!r} is not part of the physics state an env carries between steps; it has "
+            f"{', '.join(STATE_FIELDS + tuple(derived))} (an env lists the derived fields it "
+            f"reads in MjxEnv.derived_fields)")
+
+    def replace(self, **changes) -> "PhysicsState":
+        derived = dict(self.derived)
+        own = {}
+        for k, v in changes.items():
+            if k in STATE_FIELDS or k == "derived":
+                own[k] = v
+            elif k in derived:
+                derived[k] = v
+            else:
+                raise AttributeError(f"cannot replace {k!r}: not a field of the physics state")
+        return dataclasses.replace(self, **{"derived": derived, **own})
+
+    def where(self, done: jax.Array, other: "PhysicsState") -> "PhysicsState":
+        """``other`` where ``done`` (a scalar inside vmap), else ``self`` (as ``mjx.Data.where``)."""
+        return jax.tree.map(lambda x, y: jnp.where(done, x, y), other, self)
 
 
 @jax.tree_util.register_dataclass
@@ -152,6 +204,12 @@ def check_protocol(env: Env) -> Env:
     return env
 
 
+def untracked_state_size(m: mujoco.MjModel) -> int:
+    """Numbers in ``m``'s full physics state beyond time, qpos, qvel and act (userdata, plugin
+    state, actuator history), which :class:`PhysicsState` does not carry."""
+    return mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS) - (1 + m.nq + m.nv + m.na)
+
+
 WARP_GRAPH_MODE_VAR = "WALKERJAX_WARP_GRAPH_MODE"
 
 
@@ -186,7 +244,12 @@ class MjxEnv(Env):
     subclasses that set ``supports_native``).
 
     ``derived_fields``: the MJX data fields beyond the state (qpos, qvel, act, time, ctrl, mocap
-    poses) that the env reads from ``pipeline_state``; the native backend computes only those.
+    poses) that the env reads from ``pipeline_state``. On ``"jax"`` and ``"mujoco"``,
+    ``pipeline_state`` is a :class:`PhysicsState` of the state and those fields only (on
+    MJX-JAX also the applied forces, :data:`APPLIED_FIELDS`, which an env may set): carrying
+    the whole ``mjx.Data`` from step to step would make XLA compute and copy every field of it at
+    every physics step (on MJX-JAX the physics loop ran 26 % faster without them on a 2-core CPU,
+    bit for bit the same trajectory). MuJoCo Warp keeps its ``mjx.Data``.
     ``native_model_fields``: the model fields an env changes per env and step through
     ``physics_step(model=...)``; the native backend passes exactly those on.
     """
@@ -229,13 +292,16 @@ class MjxEnv(Env):
         if backend == "warp":
             # Warp's printf on solver-iteration overflow is noise for our deliberately few iterations.
             self.mjx_model = self.mjx_model.tree_replace({"opt._impl.warn_overflow": 0})
+        # MJX-JAX: the data a physics step starts from, all but STATE_FIELDS as make_data leaves
+        # them; a model whose physics state holds more (userdata, plugins, history) keeps mjx.Data.
+        self._blank = (mjx.make_data(self.mjx_model)
+                       if backend == "jax" and not untracked_state_size(mj_model) else None)
 
     # --- physics -----------------------------------------------------------------------------
     def make_data(self, qpos: jax.Array, qvel: jax.Array, forward: bool = True) -> Any:
-        """Fresh MJX data at (qpos, qvel); with ``forward`` its derived quantities are computed
-        (``mjx.forward``), else they are left for the next ``mjx.step`` to compute. Native
-        backend: a :class:`~walkerjax.envs.native.PhysicsState` whose ``derived_fields`` come
-        from ``mjx.kinematics``."""
+        """Fresh physics state at (qpos, qvel) (a :class:`PhysicsState`, on Warp an ``mjx.Data``);
+        with ``forward`` its derived quantities are computed (``mjx.forward``; native backend:
+        ``mjx.kinematics``), else they are left for the next ``mjx.step`` to compute."""
         if self.native is not None:
             return self.native.make_data(qpos, qvel, forward)
         if self.backend == "warp":
@@ -248,7 +314,15 @@ class MjxEnv(Env):
         else:
             data = mjx.make_data(self.mjx_model)
         data = data.replace(qpos=qpos, qvel=qvel, ctrl=jnp.zeros(self.mj_model.nu))
-        return mjx.forward(self.mjx_model, data) if forward else data
+        return self._carried(mjx.forward(self.mjx_model, data) if forward else data)
+
+    def _carried(self, data: Any) -> Any:
+        """What ``pipeline_state`` holds of an ``mjx.Data`` (see the class docstring)."""
+        if self._blank is None:
+            return data
+        return PhysicsState(**{f: getattr(data, f) for f in STATE_FIELDS},
+                            derived={f: getattr(data, f)
+                                     for f in APPLIED_FIELDS + tuple(self.derived_fields)})
 
     def physics_step(self, data: Any, ctrl: jax.Array,
                      on_substep: Callable[[Any, Any], Any] | None = None, carry: Any = None,
@@ -265,6 +339,8 @@ class MjxEnv(Env):
         if self.native is not None:
             return self.native.step(data, ctrl, on_substep, carry, model)
         model = self.mjx_model if model is None else model
+        if self._blank is not None:
+            data = self._blank.replace(**{f: getattr(data, f) for f in STATE_FIELDS + APPLIED_FIELDS})
         data = data.replace(ctrl=ctrl)
 
         def body(c, _):
@@ -275,7 +351,7 @@ class MjxEnv(Env):
             return (d, cc), None
 
         (data, carry), _ = jax.lax.scan(body, (data, carry), None, length=self.n_substeps)
-        return data, carry
+        return self._carried(data), carry
 
     @property
     def dt(self) -> float:

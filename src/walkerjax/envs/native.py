@@ -11,8 +11,9 @@ for every backend: it reads a small physics-state interface from ``State.pipelin
   start of the last physics step (before its integration);
 * ``replace(**fields)`` and ``where(done, other)`` (``other`` where ``done``), as ``mjx.Data``.
 
-The MJX backends fill it with ``mjx.Data``; this backend with :class:`PhysicsState`, a pytree of
-exactly those arrays. Reading another field raises ``AttributeError`` naming the fields there are.
+This backend and MJX-JAX fill it with :class:`walkerjax.envs.base.PhysicsState`, a pytree of
+exactly those arrays (MuJoCo Warp with its ``mjx.Data``). Reading another field raises
+``AttributeError`` naming the fields there are.
 
 One physics step of a control step is one :func:`jax.pure_callback` for the whole batch: under
 ``vmap`` (envs, and a sweep's jobs x envs) the callback is batched with
@@ -69,7 +70,8 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-STATE_FIELDS = ("qpos", "qvel", "act", "time", "ctrl", "qacc_warmstart", "mocap_pos", "mocap_quat")
+from walkerjax.envs.base import STATE_FIELDS, PhysicsState, untracked_state_size
+
 # the warnings after which mj_step resets a simulation (mj_checkPos / mj_checkVel / mj_checkAcc)
 _RESET_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
                    mujoco.mjtWarning.mjWARN_BADQACC)
@@ -109,50 +111,6 @@ def threads_in_use() -> list[int]:
     return sorted(_THREADS_IN_USE)
 
 
-@jax.tree_util.register_dataclass
-@dataclasses.dataclass(frozen=True)
-class PhysicsState:
-    """The physics state of one env (or a batch, with leading axes) under ``backend="mujoco"``.
-
-    ``derived`` maps the env's declared derived fields to arrays; they read as attributes
-    (``state.xpos``) like the state fields."""
-
-    qpos: jax.Array
-    qvel: jax.Array
-    act: jax.Array
-    time: jax.Array
-    ctrl: jax.Array
-    qacc_warmstart: jax.Array
-    mocap_pos: jax.Array
-    mocap_quat: jax.Array
-    derived: dict = dataclasses.field(default_factory=dict)
-
-    def __getattr__(self, name):   # only reached when normal attribute lookup fails
-        derived = self.__dict__.get("derived", {})
-        if name in derived:
-            return derived[name]
-        raise AttributeError(
-            f"{name!r} is not part of the native-MuJoCo physics state; it has "
-            f"{', '.join(STATE_FIELDS + tuple(derived))} (an env lists the derived fields it "
-            f"reads in MjxEnv.derived_fields)")
-
-    def replace(self, **changes) -> "PhysicsState":
-        derived = dict(self.derived)
-        own = {}
-        for k, v in changes.items():
-            if k in STATE_FIELDS or k == "derived":
-                own[k] = v
-            elif k in derived:
-                derived[k] = v
-            else:
-                raise AttributeError(f"cannot replace {k!r}: not a field of the physics state")
-        return dataclasses.replace(self, **{"derived": derived, **own})
-
-    def where(self, done: jax.Array, other: "PhysicsState") -> "PhysicsState":
-        """``other`` where ``done`` (a scalar inside vmap), else ``self`` (as ``mjx.Data.where``)."""
-        return jax.tree.map(lambda x, y: jnp.where(done, x, y), other, self)
-
-
 class NativePhysics:
     """Host side and JAX side of the native physics for one model (see the module docstring)."""
 
@@ -167,7 +125,7 @@ class NativePhysics:
         # Everything the step depends on must travel with the program's state: refuse models
         # whose full physics state holds more than time, qpos, qvel and act (userdata, plugin
         # state, actuator history); mocap poses travel as inputs.
-        extra = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS) - (1 + m.nq + m.nv + m.na)
+        extra = untracked_state_size(m)
         if extra:
             raise ValueError(f"backend='mujoco' carries time, qpos, qvel and act only; this model's "
                              f"physics state has {extra} more numbers (userdata, plugins, "
