@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
-# One GPU lease: where a training iteration's time goes (benchmarks/learner_profile.py, whose
-# programs return all they compute) at 4,096 and 16,384 envs on MJX-JAX and, when mujoco_warp
-# imports, on MuJoCo Warp; then the 24-job sweep against one job of 24,576 envs (walkerjax bench).
+# One GPU lease: what carrying a PhysicsState instead of the whole mjx.Data saves on MJX-JAX
+# (benchmarks/carried_state.py); where a training iteration's time goes (benchmarks/learner_profile.py,
+# whose programs return all they compute) at 4,096 and 16,384 envs on MJX-JAX and, when
+# mujoco_warp imports, on MuJoCo Warp; then the 24-job sweep against one job of 24,576 envs
+# (walkerjax bench).
 # Run from the repo root on the GPU host after installing the MuJoCo wheels; JSON and logs land
 # in $OUT as each step ends, each step capped by `timeout` so the call ends inside its limit.
 set -u
@@ -10,6 +12,8 @@ nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$OUT/gpu.t
 quiet() { grep -v -i -e warn -e "^Module " ; }
 backends=jax
 python3 -c "import mujoco_warp" 2>/dev/null && backends="jax warp"
+(cd benchmarks && timeout "${CARRIED_S:-240}" python3 carried_state.py --env passive_walker \
+  --batches ${CARRIED_BATCHES:-4096} 2>&1 | quiet | tee "$OUT/carried_state.log")
 (cd benchmarks && timeout "${PROFILE_S:-300}" python3 learner_profile.py --backends $backends \
   --batches ${PROFILE_BATCHES:-4096 16384} --name learner_profile 2>&1 | quiet | tee "$OUT/learner_profile.log")
 timeout "${SWEEP_S:-240}" python3 -m walkerjax bench --envs passive_walker --backends jax \
