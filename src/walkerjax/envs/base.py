@@ -6,9 +6,8 @@ Field names follow Brax (``pipeline_state``, ``obs``, ``reward``, ``done``, ``me
 Brax's trainers run walkerjax envs; Brax and MuJoCo Playground envs (Playground's state holds
 ``data``) run in walkerjax through :mod:`walkerjax.envs.foreign`.
 
-Physics backends (``BACKENDS``): ``"jax"`` and ``"warp"`` are MJX's implementations
-(``pipeline_state`` is an ``mjx.Data``); ``"mujoco"`` is native C MuJoCo on a CPU thread pool,
-called from the compiled program. ``pipeline_state`` is a :class:`PhysicsState` on "jax" and
+Physics backends (``BACKENDS``): ``"jax"`` and ``"warp"`` are MJX's implementations;
+``"mujoco"`` is native C MuJoCo on a CPU thread pool, called from the compiled program. ``pipeline_state`` is a :class:`PhysicsState` on "jax" and
 "mujoco" and an ``mjx.Data`` on "warp". Env code reads only the interface all provide
 (see :mod:`walkerjax.envs.native`): qpos, qvel, act, time, ctrl, the derived fields the env
 lists in ``derived_fields``, ``replace`` and ``where``.
@@ -40,7 +39,8 @@ APPLIED_FIELDS = ("qfrc_applied", "xfrc_applied")
 class PhysicsState:
     """The physics state of one env (or a batch, with leading axes) that ``State.pipeline_state``
     holds under ``backend="jax"`` and ``"mujoco"``: what the next physics step starts from
-    (:data:`STATE_FIELDS`) and the env's ``MjxEnv.derived_fields``, nothing else.
+    (:data:`STATE_FIELDS`) and the env's ``MjxEnv.derived_fields`` (on MJX-JAX also
+    :data:`APPLIED_FIELDS`), nothing else.
 
     ``derived`` maps the env's declared derived fields to arrays; they read as attributes
     (``state.xpos``) like the state fields."""
@@ -248,8 +248,9 @@ class MjxEnv(Env):
     ``pipeline_state`` is a :class:`PhysicsState` of the state and those fields only (on
     MJX-JAX also the applied forces, :data:`APPLIED_FIELDS`, which an env may set): carrying
     the whole ``mjx.Data`` from step to step would make XLA compute and copy every field of it at
-    every physics step (on MJX-JAX the physics loop ran 26 % faster without them on a 2-core CPU,
-    bit for bit the same trajectory). MuJoCo Warp keeps its ``mjx.Data``.
+    every physics step (on MJX-JAX the passive walker's physics loop ran 1.36x faster without
+    them on a 2-core CPU, on the same trajectory bit for bit; ``benchmarks/carried_state.py``).
+    MuJoCo Warp keeps its ``mjx.Data``.
     ``native_model_fields``: the model fields an env changes per env and step through
     ``physics_step(model=...)``; the native backend passes exactly those on.
     """
