@@ -11,7 +11,6 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from walkerjax import normalization
 from walkerjax.envs.wrappers import step_batch
 
 
@@ -35,7 +34,7 @@ class Transition(NamedTuple):
 def sample_actions(program, policy, obs_stats, raw_obs, key, std_scale=1.0):
     """(normalised obs, raw pre-squash sample, its log-probability, env action) for a batch of
     raw observations: the policy's distribution with its std multiplied by ``std_scale``."""
-    obs = normalization.normalize(obs_stats, raw_obs) if program.config.normalize_obs else raw_obs
+    obs = program.observe(obs_stats, raw_obs)
     dist = jax.vmap(policy.dist)(obs).widened(std_scale)
     raw = jax.vmap(lambda d, k: d.sample(k))(dist, jax.random.split(key, program.config.num_envs))
     logp = jax.vmap(lambda d, r: d.log_prob(r))(dist, raw)
@@ -54,9 +53,6 @@ def rollout(program, ts, std_scale=1.0):
     env = program.env
     expert = jax.vmap(env.unwrapped.expert_action) if program.has_expert else None
 
-    def norm(o):
-        return normalization.normalize(ts.obs_stats, o) if c.normalize_obs else o
-
     def body(carry, key):
         env_state = carry
         obs, raw, logp, action = sample_actions(program, policy, ts.obs_stats, env_state.obs, key,
@@ -70,7 +66,7 @@ def rollout(program, ts, std_scale=1.0):
             reward=nxt.reward, termination=nxt.done * (1.0 - trunc), done=nxt.done,
             expert_action=expert_action, completed=nxt.info["completed"],
             nonfinite=nxt.info["nonfinite"])
-        return nxt, (tr, norm(nxt.info["terminal_obs"]))
+        return nxt, (tr, program.observe(ts.obs_stats, nxt.info["terminal_obs"]))
 
     key, k_roll = jax.random.split(ts.key)
     env_state, (traj, next_obs) = jax.lax.scan(body, ts.env_state,

@@ -226,11 +226,13 @@ class Program:
                             length=self.iterations_per_segment)
 
     # --- acting ------------------------------------------------------------------------------------
+    def observe(self, obs_stats, raw_obs):
+        """What the networks see of raw observations: normalised when ``normalize_obs``."""
+        return normalization.normalize(obs_stats, raw_obs) if self.config.normalize_obs else raw_obs
+
     def act(self, policy_params, obs_stats, obs):
         """Deterministic action for one (raw) observation."""
-        if self.config.normalize_obs:
-            obs = normalization.normalize(obs_stats, obs)
-        return self.policy(policy_params)(obs)
+        return self.policy(policy_params)(self.observe(obs_stats, obs))
 
     def _act_on_state(self, policy_params, obs_stats, state):
         return self.act(policy_params, obs_stats, state.obs)

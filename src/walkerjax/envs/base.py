@@ -7,8 +7,9 @@ Brax's trainers run walkerjax envs; Brax and MuJoCo Playground envs (Playground'
 ``data``) run in walkerjax through :mod:`walkerjax.envs.foreign`.
 
 Physics backends (``BACKENDS``): ``"jax"`` and ``"warp"`` are MJX's implementations;
-``"mujoco"`` is native C MuJoCo on a CPU thread pool, called from the compiled program. ``pipeline_state`` is a :class:`PhysicsState` on "jax" and
-"mujoco" and an ``mjx.Data`` on "warp". Env code reads only the interface all provide
+``"mujoco"`` is native C MuJoCo on a CPU thread pool, called from the compiled program.
+``pipeline_state`` is a :class:`PhysicsState` on "jax" and "mujoco" and an ``mjx.Data`` on
+"warp". Env code reads only the interface all provide
 (see :mod:`walkerjax.envs.native`): qpos, qvel, act, time, ctrl, the derived fields the env
 lists in ``derived_fields``, ``replace`` and ``where``.
 """
@@ -313,7 +314,7 @@ class MjxEnv(Env):
                 kw["njmax"] = self._njmax
             data = mjx.make_data(self.mj_model, impl="warp", **kw)
         else:
-            data = mjx.make_data(self.mjx_model)
+            data = mjx.make_data(self.mjx_model) if self._blank is None else self._blank
         data = data.replace(qpos=qpos, qvel=qvel, ctrl=jnp.zeros(self.mj_model.nu))
         return self._carried(mjx.forward(self.mjx_model, data) if forward else data)
 
