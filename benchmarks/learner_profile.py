@@ -19,10 +19,10 @@ The differences are the acting cost (rollout - physics), split into the policy's
 the physics under its actions (sampled - physics) and the value passes, log-probabilities and
 expert labels (rollout - sampled), and the update cost (iteration - rollout) per iteration. The
 physics row is driven by the expert, the rollout by the policy's sampled actions: on MJX, whose
-constraint solver iterates until it converges (up to its cap), exploratory actions can make the
-physics itself dearer, and "sampling" holds that too (on the 2-core CPU the passive walker's MJX
-steps took 40 % longer under the initial policy's samples than under the expert, with the same
-random draws taken before the loop: the draws cost nothing). Prints a table and writes
+vmapped constraint solver iterates until the batch's last env converges (up to its cap),
+exploratory actions make the physics itself dearer, and "sampling" holds that too (the passive
+walker's physics runs 52 % faster under the expert than under noise, and about as fast once the
+solver's early exit is taken away: ``benchmarks/solver_iterations.py``). Prints a table and writes
 ``learner_profile.json`` under ``$OUT`` (default ``benchmarks/results``).
 
     python benchmarks/learner_profile.py --env passive_walker --backends mujoco jax --batches 256
