@@ -214,7 +214,7 @@ def run(envs: Sequence[str] = ("passive_walker",), backends: Sequence[str] = ("a
                 cfg = recipe.replace(env=env_name, backend=backend, num_envs=batch,
                                      rollout_length=rollout_length, segments=2, checkpoint=False,
                                      total_steps=batch * rollout_length * iterations)
-                with _fresh_disk_cache():
+                with fresh_disk_cache():
                     clear_compiled()
                     cold = train_rate(cfg)
                     if cached_run:
@@ -252,7 +252,7 @@ def run(envs: Sequence[str] = ("passive_walker",), backends: Sequence[str] = ("a
                                        "recipe": recipe.to_dict()}, "run_info": run_info()}
 
 
-class _fresh_disk_cache:
+class fresh_disk_cache:
     """An empty persistent compilation cache for the block (a cold compile, then a cached one)."""
 
     def __enter__(self):
