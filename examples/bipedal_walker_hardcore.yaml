@@ -10,6 +10,10 @@
 # anywhere on open ground of the course (evaluations still start on the pad).
 # env.terrain_levels=10 grades each env's courses by how far its last episode got (a per-env
 # curriculum; 12.6 M CPU steps ended where plain transfer does, docs/results/bipedal_walker.md).
+# From scratch through it (--set init_from=None learning_rate=3e-4 clip_eps=0.2
+# env.terrain_levels=10, 2,048 envs x 128 minibatches; 24 M steps, one H100, 2026-12-25) every seed
+# walks on flat ground by 8 M steps and learns to climb stairs, but the levels stop near 1 of 0..9
+# and Gymnasium's courses score -83.7 +- 8.6 over 3 seeds, as transfer does.
 env: bipedal_walker_hardcore
 init_from: runs/bw_normal
 algo: ppo
