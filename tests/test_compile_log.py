@@ -65,3 +65,23 @@ def test_a_name_registered_again_is_compiled_again(monkeypatch):
     we.register("toy", object, 2.0)                                      # another env, same name
     assert train_mod.compile_once(program, abs, 1.0)[0] == "compiled 2"
     assert len(compiles) == 2
+
+
+def test_the_init_program_and_the_training_step_trace_the_env_reset_once(monkeypatch):
+    """The auto-reset wrapper jits the env's reset once, so a process that traces the first
+    episodes (init program) and then the step's fresh episodes (training segment) traces MJX's
+    reset once, not twice (about a fifth of a cached start's tracing)."""
+    import jax
+
+    from walkerjax.envs import make_env, step_batch
+    from walkerjax.envs.passive_walker import PassiveWalker
+
+    calls = []
+    reset = PassiveWalker.reset
+    monkeypatch.setattr(PassiveWalker, "reset", lambda self, key: calls.append(1) or reset(self, key))
+    env = make_env("passive_walker", backend="jax")
+    keys = jax.random.split(jax.random.PRNGKey(0), 4)
+    states = jax.eval_shape(jax.vmap(env.reset), keys)               # the init program's trace
+    actions = jax.numpy.zeros((4, env.action_size))
+    jax.eval_shape(lambda s, a: step_batch(env, s, a), states, actions)   # the segment's
+    assert len(calls) == 1

@@ -146,10 +146,15 @@ class AutoResetWrapper(Wrapper):
         super().__init__(env)
         self.lazy_reset = (bool(getattr(self.unwrapped, "costly_reset", False))
                            if lazy_reset is None else bool(lazy_reset))
+        # One jitted reset for the first episodes and the fresh ones of every step: JAX traces it
+        # once per process and signature, so the training segment reuses the trace of the init
+        # program (MJX's forward pass: about a fifth of a cached start's tracing) instead of
+        # tracing it again. XLA inlines it; the programs are the same.
+        self._env_reset = jax.jit(self.env.reset)
 
     def reset(self, key):
         key, sub = jax.random.split(key)
-        return self._with_stats(self.env.reset(sub), key)
+        return self._with_stats(self._env_reset(sub), key)
 
     def _reset_after(self, key, previous):
         key, sub = jax.random.split(key)
@@ -195,7 +200,9 @@ class AutoResetWrapper(Wrapper):
         """The next episode's first state, from the env's own key (and, for an env with
         ``reset_after``, from the episode that ended)."""
         key, sub = jax.random.split(state.info["rng"])
-        return self._with_stats(reset_after(self.env, sub, state), key)
+        fresh = (self._env_reset(sub) if getattr(self.env, "reset_after", None) is None
+                 else reset_after(self.env, sub, state))
+        return self._with_stats(fresh, key)
 
     def _finish(self, state, fresh):
         """Episode statistics updated, and ``fresh`` in place of the envs that ended."""
