@@ -9,7 +9,7 @@ Python code (MJX's step, the rollout, the update) and lowering it run every time
 floor of a cached start. Prints a table and writes ``compile_breakdown.json`` under ``$OUT``
 (default ``benchmarks/results``).
 
-    python benchmarks/compile_breakdown.py --env passive_walker --num-envs 256
+    python benchmarks/compile_breakdown.py --env passive_walker --num-envs 256 [--set bc_init=True]
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ import jax
 from common import table, write
 
 from walkerjax.bench import RECIPE, fresh_disk_cache
+from walkerjax.config_io import apply_overrides
 from walkerjax.training import Program
 
 
@@ -59,8 +60,11 @@ def main():
     p.add_argument("--env", default="passive_walker")
     p.add_argument("--num-envs", type=int, default=256)
     p.add_argument("--backend", default="jax")
+    p.add_argument("--set", dest="overrides", nargs="+", default=[], metavar="KEY=VALUE",
+                   help="TrainConfig overrides, e.g. bc_init=True bc_steps=20000")
     args = p.parse_args()
-    config = dataclasses.replace(RECIPE, env=args.env, num_envs=args.num_envs, backend=args.backend)
+    config = apply_overrides(dataclasses.replace(RECIPE, env=args.env, num_envs=args.num_envs,
+                                                 backend=args.backend), args.overrides)
     rows = passes(config)
     table(f"{args.env}, {args.backend}, {args.num_envs} envs: compile time of the training programs [s]",
           ["cache", "program", "trace + lower", "XLA compile", "total"],
