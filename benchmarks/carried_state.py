@@ -20,10 +20,8 @@ import time
 
 import jax
 import numpy as np
-from common import table, write
+from common import add_recipe_args, recipe, table, write
 
-from walkerjax.bench import RECIPE
-from walkerjax.config_io import apply_overrides
 from walkerjax.envs import step_batch
 from walkerjax.training import Program
 
@@ -78,18 +76,16 @@ def measure(config, iterations: int, repeats: int) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--env", default="passive_walker")
+    add_recipe_args(ap)
     ap.add_argument("--batches", nargs="+", type=int, default=[512])
     ap.add_argument("--iterations", type=int, default=4)
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
-                    help="recipe fields (default: tiny networks, 4 epochs x 8 minibatches)")
     ap.add_argument("--name", default="carried_state")
     args = ap.parse_args()
-    recipe = apply_overrides(RECIPE.replace(env=args.env), args.set).validate()
+    base = recipe(args)
     rows, results = [], []
     for batch in args.batches:
-        cfg = recipe.replace(backend="jax", num_envs=batch, checkpoint=False)
+        cfg = base.replace(backend="jax", num_envs=batch, checkpoint=False)
         r = measure(cfg, args.iterations, args.repeats)
         results.append({"env": args.env, "backend": "jax", "batch": batch, **r})
         for k, v in r.items():
@@ -98,7 +94,7 @@ def main() -> None:
         table(f"{args.env}, MJX-JAX: env steps/s carrying the whole mjx.Data or a PhysicsState",
               ["program", "batch", "whole mjx.Data", "PhysicsState", "speed-up"], rows)
         write(args.name, {"settings": {"iterations": args.iterations, "repeats": args.repeats,
-                                       "recipe": recipe.to_dict()}, "rows": results})
+                                       "recipe": base.to_dict()}, "rows": results})
 
 
 if __name__ == "__main__":

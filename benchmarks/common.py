@@ -9,7 +9,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from walkerjax.bench import compile_and_time  # noqa: E402,F401  (re-exported for the scripts)
+from walkerjax.bench import RECIPE, compile_and_time  # noqa: E402,F401  (re-exported for the scripts)
+from walkerjax.config_io import apply_overrides  # noqa: E402
 from walkerjax.reporting import run_info  # noqa: E402
 
 
@@ -44,3 +45,16 @@ def _fmt(v) -> str:
     if isinstance(v, float):
         return f"{v:,.0f}" if abs(v) >= 100 else f"{v:.3g}"
     return str(v)
+
+
+def add_recipe_args(parser) -> None:
+    """``--env`` and ``--set FIELD=VALUE ...``: the env and the changes to walkerjax bench's PPO
+    recipe (:data:`walkerjax.bench.RECIPE`) that a profiling script runs."""
+    parser.add_argument("--env", default="passive_walker")
+    parser.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
+                        help="recipe fields (default: tiny networks, 4 epochs x 8 minibatches)")
+
+
+def recipe(args, **fields):
+    """The bench's recipe on ``args.env`` with ``fields``, then ``args.set``, validated."""
+    return apply_overrides(RECIPE.replace(env=args.env, **fields), args.set).validate()

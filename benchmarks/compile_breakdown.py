@@ -15,14 +15,12 @@ floor of a cached start. Prints a table and writes ``compile_breakdown.json`` un
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import time
 
 import jax
-from common import table, write
+from common import add_recipe_args, recipe, table, write
 
-from walkerjax.bench import RECIPE, fresh_disk_cache
-from walkerjax.config_io import apply_overrides
+from walkerjax.bench import fresh_disk_cache
 from walkerjax.training import Program
 
 
@@ -57,14 +55,11 @@ def passes(config) -> list[dict]:
 
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--env", default="passive_walker")
+    add_recipe_args(p)
     p.add_argument("--num-envs", type=int, default=256)
     p.add_argument("--backend", default="jax")
-    p.add_argument("--set", dest="overrides", nargs="+", default=[], metavar="KEY=VALUE",
-                   help="TrainConfig overrides, e.g. bc_init=True bc_steps=20000")
     args = p.parse_args()
-    config = apply_overrides(dataclasses.replace(RECIPE, env=args.env, num_envs=args.num_envs,
-                                                 backend=args.backend), args.overrides)
+    config = recipe(args, num_envs=args.num_envs, backend=args.backend)
     rows = passes(config)
     table(f"{args.env}, {args.backend}, {args.num_envs} envs: compile time of the training programs [s]",
           ["cache", "program", "trace + lower", "XLA compile", "total"],

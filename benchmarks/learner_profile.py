@@ -35,10 +35,8 @@ import statistics
 import time
 
 import jax
-from common import table, write
+from common import add_recipe_args, recipe, table, write
 
-from walkerjax.bench import RECIPE
-from walkerjax.config_io import apply_overrides
 from walkerjax.envs import step_batch
 from walkerjax.rollout import rollout, sample_actions
 from walkerjax.training import Program
@@ -105,22 +103,19 @@ def breakdown(config, iterations: int, repeats: int) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--env", default="passive_walker")
+    add_recipe_args(ap)
     ap.add_argument("--backends", nargs="+", default=["auto"])
     ap.add_argument("--batches", nargs="+", type=int, default=[256])
     ap.add_argument("--rollout-length", type=int, default=32)
     ap.add_argument("--iterations", type=int, default=4)
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
-                    help="recipe fields (default: tiny networks, 4 epochs x 8 minibatches)")
     ap.add_argument("--name", default="learner_profile")
     args = ap.parse_args()
-    recipe = apply_overrides(RECIPE.replace(env=args.env, rollout_length=args.rollout_length),
-                             args.set).validate()
+    base = recipe(args, rollout_length=args.rollout_length)
     rows, results = [], []
     for backend in args.backends:
         for batch in args.batches:
-            cfg = recipe.replace(backend=backend, num_envs=batch, checkpoint=False)
+            cfg = base.replace(backend=backend, num_envs=batch, checkpoint=False)
             r = breakdown(cfg, args.iterations, args.repeats)
             per = {k: r[k]["s_per_iteration"] for k in ("physics", "rollout", "iteration")}
             results.append({"env": args.env, "backend": backend, "batch": batch, **r})
@@ -129,12 +124,12 @@ def main() -> None:
                          r["update_s"] * 1e3, per["iteration"] * 1e3,
                          f"{r['update_s'] / per['iteration']:.0%}",
                          r["train_env_steps_per_s"], r["physics_env_steps_per_s"]])
-            table(f"{args.env}: ms per training iteration ({recipe.rollout_length} steps x batch)",
+            table(f"{args.env}: ms per training iteration ({base.rollout_length} steps x batch)",
                   ["backend", "batch", "physics", "acting", "of it: sampling",
                    "of it: value, log-prob, labels", "update", "iteration",
                    "update share", "train steps/s", "physics steps/s"], rows)
             write(args.name, {"settings": {"iterations": args.iterations,
-                                           "recipe": recipe.to_dict()},
+                                           "recipe": base.to_dict()},
                               "rows": results})
 
 

@@ -33,12 +33,12 @@ def diverged(state) -> jax.Array:
     return ~jnp.stack(ok).all()       # NaN compares False: it counts as diverged
 
 
-def reset_after(env, key, previous):
+def reset_after(env, key, previous, reset=None):
     """The first state of the episode after the one that ended in ``previous``: the env's
     ``reset_after`` (a wrapper's passes it down to the raw env's) where it has one, else
-    ``env.reset(key)``."""
+    ``reset(key)`` (default ``env.reset``)."""
     f = getattr(env, "reset_after", None)
-    return f(key, previous) if callable(f) else env.reset(key)
+    return f(key, previous) if callable(f) else (reset or env.reset)(key)
 
 
 class Wrapper(Env):
@@ -200,9 +200,7 @@ class AutoResetWrapper(Wrapper):
         """The next episode's first state, from the env's own key (and, for an env with
         ``reset_after``, from the episode that ended)."""
         key, sub = jax.random.split(state.info["rng"])
-        fresh = (self._env_reset(sub) if getattr(self.env, "reset_after", None) is None
-                 else reset_after(self.env, sub, state))
-        return self._with_stats(fresh, key)
+        return self._with_stats(reset_after(self.env, sub, state, self._env_reset), key)
 
     def _finish(self, state, fresh):
         """Episode statistics updated, and ``fresh`` in place of the envs that ended."""
