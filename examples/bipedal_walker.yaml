@@ -17,6 +17,8 @@
 # (docs/results/bipedal_walker.md). Holding each action for four 20 ms steps
 # (--set env.action_repeat=4 gamma=0.996 num_envs=1024 minibatches=128, 5.2 M control steps, one H200)
 # gives the same 262.7 +- 8.8 over 3 seeds; its best policy scores 294.3 +- 2.4 in Gymnasium's Box2D.
+# Two fine-tuning rounds of each of those seeds (init_from, learning_rate 1e-4 then 5e-5, 1.57 M
+# control steps each) give 289.8 +- 1.6, and 297.5 +- 0.7 over the 3 seeds in Gymnasium's Box2D.
 env: bipedal_walker
 algo: ppo
 total_steps: 8000000
