@@ -100,6 +100,8 @@ CASES = {
     "sweep grid env option": (_sweep(grid="env.ctrl_hz=50,7"), "env.ctrl_hz=7 is invalid"),
     "sweep grid seed": (_sweep(grid="seed=0,1.5"), "TrainConfig.seed=1.5 is invalid"),
     "sweep grid without values": (_sweep(grid="seed"), "--grid: expected key=v1,v2,..., got 'seed'"),
+    "sweep grid init_from wildcard": (_sweep(grid="init_from={tmp}/none/jobs/*"),
+                                      "--grid: init_from={tmp}/none/jobs/* matches no directory"),
     # flags
     "eval --episodes 0": (["eval", "{run}", "--episodes", "0"], "--episodes must be >= 1, got 0"),
     "eval --episodes -3": (["eval", "{run}", "--episodes", "-3"], "--episodes must be >= 1, got -3"),

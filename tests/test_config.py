@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from walkerjax.config import ALGO_FIELDS, NUMERIC_FIELDS, ConfigError, HParams, TrainConfig
-from walkerjax.config_io import apply_overrides, from_dict, load_config, parse_pairs
+from walkerjax.config_io import apply_overrides, from_dict, load_config, parse_axis, parse_pairs
 from walkerjax.sweep import _stack_jobs, expand_grid
 from walkerjax import rollout
 from walkerjax.algos import bc
@@ -551,3 +551,18 @@ def test_a_field_the_algorithm_ignores_is_refused(algo, field, value):
     assert f"TrainConfig.{field}={value!r} is invalid: only {other} uses it and algo={algo!r}" \
         in str(err.value)
     TrainConfig(algo=other, **{field: value}).validate()          # its own algorithm takes it
+
+
+def test_init_from_wildcard_is_every_directory_it_matches(tmp_path):
+    """``--grid init_from=runs/a/jobs/*``: an earlier sweep's saved jobs, sorted, files left out;
+    values without a wildcard, and other keys, stay as written."""
+    jobs = tmp_path / "jobs"
+    for name in ("002_seed=2", "000_seed=0", "001_seed=1"):
+        (jobs / name).mkdir(parents=True)
+    (jobs / "003_notes.txt").write_text("not a run")
+    assert parse_axis(f"init_from={jobs}/*") == ("init_from", [str(jobs / f"00{i}_seed={i}") for i in range(3)])
+    key, values = parse_axis(f"init_from={jobs}/00[02]_*, runs/plain")
+    assert values == [str(jobs / "000_seed=0"), str(jobs / "002_seed=2"), "runs/plain"]
+    assert parse_axis("env.name=a*,b") == ("env.name", ["a*", "b"])
+    with pytest.raises(ValueError, match=r"init_from=.*/nothing\* matches no directory"):
+        parse_axis(f"init_from={jobs}/nothing*")

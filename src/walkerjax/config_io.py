@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import ast
 import dataclasses
+import glob
 import json
 from pathlib import Path
 from typing import Any, Mapping
@@ -133,11 +134,26 @@ def parse_value(text: str) -> Any:
 
 
 def parse_axis(spec: str) -> tuple[str, list]:
-    """A grid axis ``key=v1,v2,...`` (CLI ``--grid``): the key and its parsed values."""
+    """A grid axis ``key=v1,v2,...`` (CLI ``--grid``): the key and its parsed values. An
+    ``init_from`` value with a wildcard (``runs/a/jobs/*``, ``runs/a/jobs/00[024]_*``) stands for
+    every directory it matches, sorted: each job of an earlier sweep's ``--save-jobs``."""
     key, sep, values = spec.partition("=")
     if not sep or not values or not key.strip():
         raise ValueError(f"expected key=v1,v2,..., got {spec!r}")
-    return key.strip(), [parse_value(v.strip()) for v in values.split(",")]
+    texts = [v.strip() for v in values.split(",")]
+    if key.strip() == "init_from":
+        texts = [d for text in texts for d in _matching_dirs(text)]
+    return key.strip(), [parse_value(v) for v in texts]
+
+
+def _matching_dirs(pattern: str) -> list[str]:
+    """``pattern`` itself, or with a wildcard the sorted directories it matches (at least one)."""
+    if not any(c in pattern for c in "*?["):
+        return [pattern]
+    found = sorted(p for p in glob.glob(pattern) if Path(p).is_dir())
+    if not found:
+        raise ValueError(f"init_from={pattern} matches no directory")
+    return found
 
 
 def parse_pairs(pairs: list[str], flag: str = "--set") -> dict[str, Any]:
