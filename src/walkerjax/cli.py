@@ -378,7 +378,8 @@ def _add_sweep(sub) -> None:
     _add_config_args(p)
     p.add_argument("--grid", action="append", nargs="+", metavar="KEY=V1,V2",
                    help="grid axis, e.g. --grid seed=0,1,2 learning_rate=1e-3,1e-4 (adds to the "
-                        "config file's 'grid' mapping)")
+                        "config file's 'grid' mapping); init_from=DIR/jobs/* is every saved job "
+                        "of an earlier sweep")
     p.add_argument("--devices", type=int, default=None,
                    help="shard the jobs over the first N local devices (default: all)")
     p.add_argument("--chunk-size", type=int, default=None, help="max jobs per compiled call")
