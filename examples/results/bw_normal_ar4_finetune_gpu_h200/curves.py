@@ -45,8 +45,8 @@ right.axhline(300, color="k", lw=0.8, ls="--")
 right.set(title="100 held-out episodes after each stage", xticks=(1, 2, 3),
           xticklabels=("scratch", "fine-tune 1", "fine-tune 2"), ylabel="mean return")
 left.legend(fontsize=8)
-for axis in (left, right):
-    axis.grid(alpha=0.3)
-fig.tight_layout()
-fig.savefig(HERE / "curves.png", dpi=110)
-print("wrote", HERE / "curves.png")
+left.grid(alpha=0.3)
+right.grid(alpha=0.3)
+out = HERE / "curves.png"
+fig.savefig(out, dpi=110, bbox_inches="tight")
+print("wrote", out)
