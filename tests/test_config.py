@@ -561,8 +561,17 @@ def test_init_from_wildcard_is_every_directory_it_matches(tmp_path):
         (jobs / name).mkdir(parents=True)
     (jobs / "003_notes.txt").write_text("not a run")
     assert parse_axis(f"init_from={jobs}/*") == ("init_from", [str(jobs / f"00{i}_seed={i}") for i in range(3)])
-    key, values = parse_axis(f"init_from={jobs}/00[02]_*, runs/plain")
-    assert values == [str(jobs / "000_seed=0"), str(jobs / "002_seed=2"), "runs/plain"]
+    assert parse_axis(f"init_from={jobs}/00[02]_*, runs/plain") == \
+        ("init_from", [str(jobs / "000_seed=0"), str(jobs / "002_seed=2"), "runs/plain"])
     assert parse_axis("env.name=a*,b") == ("env.name", ["a*", "b"])
     with pytest.raises(ValueError, match=r"init_from=.*/nothing\* matches no directory"):
         parse_axis(f"init_from={jobs}/nothing*")
+
+
+def test_saved_job_names_show_a_source_run_by_its_last_part():
+    """``--save-jobs`` of a fine-tuning sweep: the source job's own name, not its whole path."""
+    from walkerjax.cli import job_dir_name
+    grid = {"init_from": [], "learning_rate": []}
+    row = {"init_from": "/tmp/runs/a/jobs/001_seed=1", "learning_rate": 1e-4}
+    assert job_dir_name(2, row, grid) == "002_init_from=001_seed=1_learning_rate=0.0001"
+    assert job_dir_name(0, {"seed": 3}, {"seed": []}) == "000_seed=3"

@@ -502,8 +502,12 @@ def cmd_sweep(args) -> int:
 
 def job_dir_name(index: int, row: dict, grid: dict) -> str:
     """``--save-jobs``' directory name of a job: its row number and grid values, e.g.
-    ``003_seed=1_learning_rate=0.0001`` (characters a path cannot hold become ``_``)."""
-    label = "_".join(f"{k}={row.get(k)}" for k in grid)
+    ``003_seed=1_learning_rate=0.0001``; a path value (``init_from``) by its last part, so that
+    fine-tuning an earlier sweep's jobs gives ``003_init_from=001_seed=1_...`` wherever they lay
+    (characters a path cannot hold become ``_``)."""
+    def shown(v):
+        return Path(v).name if isinstance(v, str) and "/" in v else v
+    label = "_".join(f"{k}={shown(row.get(k))}" for k in grid)
     return f"{index:03d}_" + re.sub(r"[^\w.=+-]+", "_", label)[:120]
 
 
