@@ -102,6 +102,8 @@ CASES = {
     "sweep grid without values": (_sweep(grid="seed"), "--grid: expected key=v1,v2,..., got 'seed'"),
     "sweep grid init_from wildcard": (_sweep(grid="init_from={tmp}/none/jobs/*"),
                                       "--grid: init_from={tmp}/none/jobs/* matches no directory"),
+    "sweep grid init_from no run": (_sweep(grid="init_from={run},{tmp}/empty"),
+                                    "TrainConfig.init_from='{tmp}/empty' is invalid"),
     # flags
     "eval --episodes 0": (["eval", "{run}", "--episodes", "0"], "--episodes must be >= 1, got 0"),
     "eval --episodes -3": (["eval", "{run}", "--episodes", "-3"], "--episodes must be >= 1, got -3"),
@@ -247,6 +249,15 @@ def test_refused_runs_and_sweeps_are_left_as_they_were(places, nothing_compiles,
     assert (tmp / "run" / "eval" / "a" / "eval.json").read_text() == "{}"
     assert [p.name for p in (tmp / "sweep").iterdir()] == ["sweep.json"]
     assert not (tmp / "new").exists() and not (tmp / "sweep_new").exists()
+
+
+def test_a_grid_over_init_from_replaces_the_configs_own(places, nothing_compiles):
+    """A config whose ``init_from`` names no run (e.g. the hardcore yaml's ``runs/bw_normal``)
+    sweeps over other starts when a grid axis gives them: only the axis's runs are checked."""
+    argv = _sweep("--set", "init_from={tmp}/empty", grid="init_from={run}")
+    args = cli.build_parser().parse_args([a.format(**places) for a in argv])
+    cfg, grid = cli._load_train_config(args)
+    assert cfg.init_from == places["tmp"] + "/empty" and grid == {"init_from": [places["run"]]}
 
 
 # --- every TrainConfig field is checked ----------------------------------------------------------

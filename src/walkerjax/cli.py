@@ -239,9 +239,12 @@ def _load_train_config(args, resume: bool = False):
                                  f"{', '.join(diffs)}; a resumed run keeps its config: drop those "
                                  "values, or start a new run with another --out")
         cfg = cfg.replace(out_dir=out).validate().check_env()
-        if cfg.init_from is not None:     # a finished run with a valid config.json
-            from walkerjax.train import warm_start_source
-            warm_start_source(cfg.init_from)
+        grid.update(_cli_grid(args))
+        from walkerjax.train import warm_start_source
+        # each start a finished run with a valid config.json: a grid axis's, else the config's
+        for source in grid.get("init_from", [cfg.init_from]):
+            if source is not None:
+                warm_start_source(source)
         return cfg, grid
     except (UsageError, ConfigError):
         raise
@@ -404,6 +407,18 @@ def _add_sweep(sub) -> None:
     p.set_defaults(func=cmd_sweep)
 
 
+def _cli_grid(args) -> dict:
+    """The ``--grid`` axes of a sweep command line (none for train)."""
+    grid = {}
+    for spec in _flatten(getattr(args, "grid", None)):
+        try:
+            key, values = parse_axis(spec)
+        except ValueError as e:
+            raise UsageError(f"--grid: {e}") from None
+        grid[key] = values
+    return grid
+
+
 def cmd_sweep(args) -> int:
     _check_positive("--chunk-size", args.chunk_size)
     _check_positive("--devices", args.devices)
@@ -412,12 +427,6 @@ def cmd_sweep(args) -> int:
     if args.out:
         check_out_dir(args.out)
     cfg, grid = _load_train_config(args)
-    for spec in _flatten(args.grid):
-        try:
-            key, values = parse_axis(spec)
-        except ValueError as e:
-            raise UsageError(f"--grid: {e}") from None
-        grid[key] = values
     if args.seed is not None and "seed" in grid:
         raise UsageError(f"--seed {args.seed} and the grid axis seed={grid['seed']} both set the "
                          "seed; pass one of them")
